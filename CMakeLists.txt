@@ -1,0 +1,6 @@
+cmake_minimum_required(VERSION 3.18)
+project(mgcosim_fmus LANGUAGES C)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+add_subdirectory(fmus)

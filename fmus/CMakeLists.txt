@@ -1,0 +1,65 @@
+# Builds every FMU kind from its folder into a source-code .fmu archive
+# (modelDescription.xml, binaries/<platform>/, sources/, documentation/).
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64")
+  set(FMI2_PLATFORM linux64)
+elseif(CMAKE_SYSTEM_PROCESSOR MATCHES "aarch64|arm64")
+  set(FMI2_PLATFORM aarch64-linux)
+else()
+  set(FMI2_PLATFORM ${CMAKE_SYSTEM_PROCESSOR}-linux)
+endif()
+
+set(FMU_COMMON ${CMAKE_CURRENT_SOURCE_DIR}/common)
+file(GLOB FMI2_HEADERS ${FMU_COMMON}/fmi2/*.h)
+set(FMU_OUTPUT_DIR ${CMAKE_BINARY_DIR}/fmu_out CACHE PATH "where the .fmu archives are written")
+set(FMU_SANITIZE "" CACHE STRING "sanitizers for a test build, e.g. address,undefined")
+
+# add_fmu(KIND [DIM NAME=VALUE ...]): one FMU kind = one folder with model.toml, model.h, *.c
+function(add_fmu KIND)
+  cmake_parse_arguments(ARG "" "" "DIM" ${ARGN})
+  set(src ${CMAKE_CURRENT_SOURCE_DIR}/${KIND})
+  set(gen ${CMAKE_CURRENT_BINARY_DIR}/${KIND}/gen)
+  set(stage ${CMAKE_CURRENT_BINARY_DIR}/${KIND}/stage)
+  set(dimargs "")
+  foreach(d ${ARG_DIM})
+    list(APPEND dimargs --dim ${d})
+  endforeach()
+  file(GLOB model_c ${src}/*.c)
+  file(GLOB model_h ${src}/*.h)
+
+  add_custom_command(
+    OUTPUT ${gen}/modelDescription.xml ${gen}/model_vars.h ${gen}/${KIND}.md
+    COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/codegen.py ${src}/model.toml ${gen} ${dimargs}
+    DEPENDS ${src}/model.toml ${CMAKE_CURRENT_SOURCE_DIR}/codegen.py
+    COMMENT "Generating the variable table of ${KIND}")
+
+  add_library(${KIND} SHARED ${FMU_COMMON}/runtime.c ${model_c} ${gen}/model_vars.h)
+  target_include_directories(${KIND} PRIVATE ${gen} ${src} ${FMU_COMMON} ${FMU_COMMON}/fmi2)
+  target_compile_options(${KIND} PRIVATE -Wall -Wextra -Wpedantic -Werror)
+  target_link_libraries(${KIND} PRIVATE m)
+  set_target_properties(${KIND} PROPERTIES PREFIX "" C_STANDARD 99 C_STANDARD_REQUIRED ON
+                                           C_VISIBILITY_PRESET hidden)
+  if(FMU_SANITIZE)
+    target_compile_options(${KIND} PRIVATE -fsanitize=${FMU_SANITIZE} -fno-omit-frame-pointer -g)
+    target_link_options(${KIND} PRIVATE -fsanitize=${FMU_SANITIZE})
+  endif()
+
+  set(fmu ${FMU_OUTPUT_DIR}/${KIND}.fmu)
+  add_custom_command(
+    OUTPUT ${fmu}
+    COMMAND ${CMAKE_COMMAND} -E rm -rf ${stage}
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${stage}/binaries/${FMI2_PLATFORM} ${stage}/sources ${stage}/documentation ${FMU_OUTPUT_DIR}
+    COMMAND ${CMAKE_COMMAND} -E copy ${gen}/modelDescription.xml ${stage}/
+    COMMAND ${CMAKE_COMMAND} -E copy $<TARGET_FILE:${KIND}> ${stage}/binaries/${FMI2_PLATFORM}/
+    COMMAND ${CMAKE_COMMAND} -E copy ${FMU_COMMON}/runtime.c ${FMU_COMMON}/runtime.h ${FMU_COMMON}/runtime_types.h
+            ${FMI2_HEADERS} ${model_c} ${model_h} ${gen}/model_vars.h ${stage}/sources/
+    COMMAND ${CMAKE_COMMAND} -E copy ${gen}/${KIND}.md ${stage}/documentation/
+    COMMAND ${CMAKE_COMMAND} -E chdir ${stage} ${CMAKE_COMMAND} -E tar cf ${fmu} --format=zip modelDescription.xml binaries sources documentation
+    DEPENDS ${KIND} ${gen}/modelDescription.xml ${gen}/${KIND}.md ${FMU_COMMON}/runtime.h ${FMU_COMMON}/runtime_types.h
+    COMMENT "Packing ${KIND}.fmu")
+  add_custom_target(${KIND}_fmu ALL DEPENDS ${fmu})
+  install(FILES ${fmu} DESTINATION orchestrator/fmus)
+endfunction()
+
+add_fmu(SynchronousGenerator)

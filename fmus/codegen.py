@@ -1,0 +1,573 @@
+#!/usr/bin/env python3
+"""Generate modelDescription.xml, the C variable table and the docs of one FMU kind.
+
+Each FMU kind is defined once, in ``fmus/<Kind>/model.toml``.  This script renders from
+that single definition
+
+* ``modelDescription.xml`` (FMI 2.0, Co-Simulation and Model Exchange),
+* ``model_vars.h``: value references, the variable table used by the shared runtime
+  (names, types, causality, variability, start, min/max, flags) and index macros,
+* ``<Kind>.md``: the variable table as Markdown for the docs,
+
+so the three cannot drift.  It uses the standard library only, because it runs at build
+time (CMake calls it) where nothing else may be installed.
+
+Usage::
+
+    python codegen.py fmus/SynchronousGenerator/model.toml OUTDIR [--dim G=4 ...]
+
+The definition format is documented in ``fmus/README.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import re
+import sys
+import tomllib
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from xml.sax.saxutils import escape
+
+CAUSALITIES = {"parameter", "calculatedParameter", "input", "output", "local"}
+VARIABILITIES = {"constant", "fixed", "tunable", "discrete", "continuous"}
+TYPES = {"Real", "Integer", "Boolean"}
+NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+# single-letter codes shared with fmus/common/runtime.h
+C_TYPE = {"Real": "VT_REAL", "Integer": "VT_INTEGER", "Boolean": "VT_BOOLEAN"}
+C_CAUS = {
+    "parameter": "CA_PARAMETER",
+    "calculatedParameter": "CA_CALCULATED_PARAMETER",
+    "input": "CA_INPUT",
+    "output": "CA_OUTPUT",
+    "local": "CA_LOCAL",
+}
+C_VARI = {
+    "constant": "VA_CONSTANT",
+    "fixed": "VA_FIXED",
+    "tunable": "VA_TUNABLE",
+    "discrete": "VA_DISCRETE",
+    "continuous": "VA_CONTINUOUS",
+}
+
+
+class DefinitionError(ValueError):
+    """A model.toml that does not describe a valid FMU."""
+
+
+@dataclass
+class Var:
+    """One scalar variable of the FMU (arrays are expanded to scalars)."""
+
+    name: str  # FMI name, e.g. ``alpha[2]`` or ``der(delta)``
+    base: str  # C base name, e.g. ``alpha`` or ``der_delta``
+    element: int  # 0-based element in an array, 0 for scalars
+    type: str
+    causality: str
+    variability: str
+    initial: str | None
+    start: float | int | bool | None
+    unit: str | None
+    description: str
+    minimum: float | None = None
+    maximum: float | None = None
+    positive: bool = False
+    state: bool = False
+    derivative_of: str | None = None  # FMI name of the state
+    depends: list[str] | None = None  # None: depends on everything
+    vr: int = -1
+    index: int = -1  # position in the per-type storage array
+
+
+@dataclass
+class Model:
+    """The whole definition after array expansion."""
+
+    name: str
+    description: str
+    dims: dict[str, int]
+    step: float
+    stop: float
+    guid: str
+    variables: list[Var] = field(default_factory=list)
+    log_categories: list[tuple[str, str]] = field(default_factory=list)
+    needs_resources: bool = False
+    sources: list[str] = field(default_factory=list)  # the model folder's C files
+
+    def by_name(self, name: str) -> Var:
+        for v in self.variables:
+            if v.name == name:
+                return v
+        raise DefinitionError(f"unknown variable {name!r}")
+
+
+def _err(path: Path, where: str, msg: str) -> DefinitionError:
+    return DefinitionError(f"{path}: {where}: {msg}")
+
+
+def load(path: Path, dim_overrides: dict[str, int] | None = None) -> Model:
+    """Read and check ``model.toml``; expand arrays; assign value references.
+
+    Parameters
+    ----------
+    path : Path
+        The definition file.
+    dim_overrides : dict, optional
+        Structural sizes that replace those of the ``[dims]`` table (set at build time).
+
+    Returns
+    -------
+    Model
+    """
+    raw_text = path.read_bytes()
+    try:
+        data = tomllib.loads(raw_text.decode())
+    except tomllib.TOMLDecodeError as exc:
+        raise _err(path, "toml", str(exc)) from exc
+    meta = data.get("model", {})
+    name = meta.get("name")
+    if not name or not NAME_RE.match(name):
+        raise _err(path, "[model] name", f"invalid model identifier {name!r}")
+    dims = {k: int(v) for k, v in data.get("dims", {}).items()}
+    for k, v in (dim_overrides or {}).items():
+        if k not in dims:
+            raise _err(path, "--dim", f"unknown dimension {k!r} (known: {sorted(dims)})")
+        dims[k] = int(v)
+    for k, v in dims.items():
+        if v < 1:
+            raise _err(path, f"[dims] {k}", f"must be >= 1, got {v}")
+
+    # the GUID changes whenever the definition or a structural size changes
+    digest = hashlib.sha256(raw_text + repr(sorted(dims.items())).encode()).hexdigest()
+    guid = "{" + str(uuid.UUID(digest[:32])) + "}"
+
+    model = Model(
+        name=name,
+        description=meta.get("description", ""),
+        dims=dims,
+        step=float(meta.get("step", 1e-3)),
+        stop=float(meta.get("stop", 10.0)),
+        guid=guid,
+        needs_resources=bool(meta.get("needs_resources", False)),
+        sources=sorted(p.name for p in path.parent.glob("*.c")),
+    )
+    if "model.c" not in model.sources:
+        raise _err(path, "sources", "the model folder has no model.c")
+    model.log_categories = [
+        ("logEvents", "Events and discrete updates"),
+        ("logStatusWarning", "Warnings"),
+        ("logStatusError", "Errors"),
+        ("logAll", "Everything, including every FMI call"),
+    ]
+
+    specs = list(data.get("var", []))
+    # every kind has the Co-Simulation sub-step; the runtime integrates with it
+    specs.append(
+        {
+            "name": "h_int",
+            "causality": "parameter",
+            "variability": "fixed",
+            "start": float(meta.get("substep", 1e-4)),
+            "unit": "s",
+            "positive": True,
+            "description": "internal fixed RK4 sub-step of Co-Simulation doStep (the step is cut "
+            "into equal sub-steps no longer than this, and at time events)",
+        }
+    )
+    states: list[Var] = []
+    for n, spec in enumerate(specs, start=1):
+        where = f"var #{n} ({spec.get('name', '?')})"
+        vname = spec.get("name", "")
+        if not NAME_RE.match(vname):
+            raise _err(path, where, f"invalid name {vname!r}")
+        vtype = spec.get("type", "Real")
+        if vtype not in TYPES:
+            raise _err(path, where, f"type must be one of {sorted(TYPES)}")
+        caus = spec.get("causality", "local")
+        if caus not in CAUSALITIES:
+            raise _err(path, where, f"causality must be one of {sorted(CAUSALITIES)}")
+        is_state = bool(spec.get("state", False))
+        default_var = {
+            "parameter": "fixed",
+            "calculatedParameter": "fixed",
+            "input": "continuous" if vtype == "Real" else "discrete",
+            "output": "continuous" if vtype == "Real" else "discrete",
+            "local": "continuous" if vtype == "Real" else "discrete",
+        }[caus]
+        vari = spec.get("variability", default_var)
+        if vari not in VARIABILITIES:
+            raise _err(path, where, f"variability must be one of {sorted(VARIABILITIES)}")
+        if is_state and (caus != "local" or vtype != "Real" or vari != "continuous"):
+            raise _err(path, where, "a state must be a continuous local Real")
+        if "description" not in spec:
+            raise _err(path, where, "every variable needs a description")
+        if vtype == "Real" and caus in {"parameter", "input", "output"} and "unit" not in spec:
+            raise _err(path, where, "every Real parameter, input and output needs a unit ('1' if none)")
+        start = spec.get("start")
+        if caus in {"parameter", "input"} and start is None:
+            raise _err(path, where, f"a {caus} needs a start value")
+        initial = spec.get("initial")
+        if initial is None:
+            if caus in {"parameter", "input"}:
+                initial = None  # implied exact
+            elif caus == "calculatedParameter" or (caus in {"output", "local"} and start is None):
+                initial = "calculated"
+            else:
+                initial = "exact"
+        dim = spec.get("dim")
+        if dim is None:
+            count, array = 1, False
+        elif isinstance(dim, str):
+            if dim not in dims:
+                raise _err(path, where, f"dimension {dim!r} is not in [dims]")
+            count, array = dims[dim], True
+        else:
+            count, array = int(dim), True
+        starts = start if isinstance(start, list) else [start] * count
+        if len(starts) != count:
+            raise _err(path, where, f"{len(starts)} start values for dimension {count}")
+        for k in range(count):
+            fmi_name = f"{vname}[{k + 1}]" if array else vname
+            v = Var(
+                name=fmi_name,
+                base=vname,
+                element=k,
+                type=vtype,
+                causality=caus,
+                variability=vari,
+                initial=initial,
+                start=starts[k],
+                unit=spec.get("unit"),
+                description=spec["description"],
+                minimum=spec.get("min"),
+                maximum=spec.get("max"),
+                positive=bool(spec.get("positive", False)),
+                state=is_state,
+                depends=spec.get("depends"),
+            )
+            model.variables.append(v)
+            if is_state:
+                states.append(v)
+
+    # one derivative variable per state, in state order
+    for s in states:
+        unit = f"{s.unit}/s" if s.unit and s.unit != "1" else "1/s"
+        model.variables.append(
+            Var(
+                name=f"der({s.name})",
+                base=f"der_{s.base}",
+                element=s.element,
+                type="Real",
+                causality="local",
+                variability="continuous",
+                initial="calculated",
+                start=None,
+                unit=unit,
+                description=f"time derivative of {s.name}",
+                derivative_of=s.name,
+            )
+        )
+
+    seen: set[str] = set()
+    counters = {t: 0 for t in TYPES}
+    for vr, v in enumerate(model.variables):
+        if v.name in seen:
+            raise _err(path, v.name, "duplicate variable name")
+        seen.add(v.name)
+        v.vr = vr
+        v.index = counters[v.type]
+        counters[v.type] += 1
+    # dependencies name inputs (or the word "states"); check them now
+    for v in model.variables:
+        for dep in v.depends or []:
+            if dep == "states":
+                continue
+            targets = [w for w in model.variables if w.base == dep or w.name == dep]
+            if not targets or any(t.causality != "input" for t in targets):
+                raise _err(path, v.name, f"dependency {dep!r} is not an input")
+    return model
+
+
+def _fmt(x) -> str:
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, int):
+        return str(x)
+    return repr(float(x))
+
+
+def render_xml(model: Model) -> str:
+    """Render modelDescription.xml (FMI 2.0)."""
+    states = [v for v in model.variables if v.state]
+    units = sorted({v.unit for v in model.variables if v.type == "Real" and v.unit})
+    sources = "\n".join(f'      <File name="{f}"/>' for f in ["runtime.c", *model.sources])
+    out = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        "<fmiModelDescription",
+        '  fmiVersion="2.0"',
+        f'  modelName="{model.name}"',
+        f'  guid="{model.guid}"',
+        f'  description="{escape(model.description)}"',
+        '  generationTool="mgcosim fmus/codegen.py"',
+        '  variableNamingConvention="structured"',
+        f'  numberOfEventIndicators="0">',
+        "",
+        "  <ModelExchange",
+        f'    modelIdentifier="{model.name}"',
+        '    canGetAndSetFMUstate="true"',
+        '    canSerializeFMUstate="true"',
+        '    canNotUseMemoryManagementFunctions="true">',
+        "    <SourceFiles>",
+        sources,
+        "    </SourceFiles>",
+        "  </ModelExchange>",
+        "",
+        "  <CoSimulation",
+        f'    modelIdentifier="{model.name}"',
+        '    canHandleVariableCommunicationStepSize="true"',
+        '    canGetAndSetFMUstate="true"',
+        '    canSerializeFMUstate="true"',
+        '    canNotUseMemoryManagementFunctions="true">',
+        "    <SourceFiles>",
+        sources,
+        "    </SourceFiles>",
+        "  </CoSimulation>",
+        "",
+    ]
+    if units:
+        out.append("  <UnitDefinitions>")
+        out += [f'    <Unit name="{escape(u)}"/>' for u in units]
+        out.append("  </UnitDefinitions>")
+        out.append("")
+    out.append("  <LogCategories>")
+    out += [
+        f'    <Category name="{n}" description="{escape(d)}"/>' for n, d in model.log_categories
+    ]
+    out.append("  </LogCategories>")
+    out.append("")
+    out.append(
+        f'  <DefaultExperiment startTime="0" stopTime="{_fmt(model.stop)}" stepSize="{_fmt(model.step)}"/>'
+    )
+    out.append("")
+    out.append("  <ModelVariables>")
+    for v in model.variables:
+        attrs = [
+            f'name="{escape(v.name)}"',
+            f'valueReference="{v.vr}"',
+            f'description="{escape(v.description)}"',
+            f'causality="{v.causality}"',
+            f'variability="{v.variability}"',
+        ]
+        if v.initial and v.causality not in {"parameter", "input"}:
+            attrs.append(f'initial="{v.initial}"')
+        tattrs = []
+        if v.type == "Real":
+            if v.derivative_of:
+                tattrs.append(f'derivative="{model.by_name(v.derivative_of).vr + 1}"')
+            if v.unit:
+                tattrs.append(f'unit="{escape(v.unit)}"')
+            if v.minimum is not None:
+                tattrs.append(f'min="{_fmt(v.minimum)}"')
+            elif v.positive:
+                tattrs.append('min="0"')
+            if v.maximum is not None:
+                tattrs.append(f'max="{_fmt(v.maximum)}"')
+        if v.start is not None and v.initial != "calculated":
+            tattrs.append(f'start="{_fmt(v.start)}"')
+        out.append(f"    <!-- {v.vr + 1} -->")
+        out.append(f"    <ScalarVariable {' '.join(attrs)}>")
+        out.append(f"      <{v.type} {' '.join(tattrs)}/>")
+        out.append("    </ScalarVariable>")
+    out.append("  </ModelVariables>")
+    out.append("")
+
+    def deps(v: Var) -> str:
+        if v.depends is None:
+            return ""
+        idx: list[int] = []
+        for d in v.depends:
+            if d == "states":
+                idx += [s.vr + 1 for s in states]
+            else:
+                idx += [w.vr + 1 for w in model.variables if w.base == d or w.name == d]
+        return f' dependencies="{" ".join(str(i) for i in sorted(set(idx)))}"'
+
+    out.append("  <ModelStructure>")
+    outputs = [v for v in model.variables if v.causality == "output"]
+    if outputs:
+        out.append("    <Outputs>")
+        out += [f'      <Unknown index="{v.vr + 1}"{deps(v)}/>' for v in outputs]
+        out.append("    </Outputs>")
+    ders = [v for v in model.variables if v.derivative_of]
+    if ders:
+        out.append("    <Derivatives>")
+        out += [f'      <Unknown index="{v.vr + 1}"/>' for v in ders]
+        out.append("    </Derivatives>")
+    initial_unknowns = [
+        v
+        for v in model.variables
+        if (v.causality == "output" and v.initial in {"approx", "calculated"})
+        or v.causality == "calculatedParameter"
+        or ((v.state or v.derivative_of) and v.initial in {"approx", "calculated"})
+    ]
+    if initial_unknowns:
+        out.append("    <InitialUnknowns>")
+        out += [f'      <Unknown index="{v.vr + 1}"/>' for v in initial_unknowns]
+        out.append("    </InitialUnknowns>")
+    out.append("  </ModelStructure>")
+    out.append("")
+    out.append("</fmiModelDescription>")
+    return "\n".join(out) + "\n"
+
+
+def _c_double(x) -> str:
+    if x is None:
+        return "0.0"
+    if isinstance(x, bool):
+        return "1.0" if x else "0.0"
+    return repr(float(x))
+
+
+def render_header(model: Model) -> str:
+    """Render model_vars.h: sizes, index macros and the variable table."""
+    n = {t: sum(1 for v in model.variables if v.type == t) for t in TYPES}
+    states = [v for v in model.variables if v.state]
+    ders = [v for v in model.variables if v.derivative_of]
+    lines = [
+        f"/* Generated by fmus/codegen.py from {model.name}/model.toml. Do not edit. */",
+        "#ifndef MODEL_VARS_H",
+        "#define MODEL_VARS_H",
+        "",
+        '#include "runtime_types.h"',
+        "",
+        f"#define MODEL_IDENTIFIER {model.name}",
+        f'#define MODEL_NAME "{model.name}"',
+        f'#define MODEL_GUID "{model.guid}"',
+        f"#define MODEL_NEEDS_RESOURCES {1 if model.needs_resources else 0}",
+        f"#define N_VARIABLES {len(model.variables)}",
+        f"#define N_REALS {max(n['Real'], 1)}",
+        f"#define N_INTEGERS {max(n['Integer'], 1)}",
+        f"#define N_BOOLEANS {max(n['Boolean'], 1)}",
+        f"#define N_STATES {len(states)}",
+        f"#define DEFAULT_STEP {_c_double(model.step)}",
+        "",
+        "/* structural sizes */",
+    ]
+    lines += [f"#define DIM_{k} {v}" for k, v in model.dims.items()]
+    lines.append("")
+    lines.append("/* storage index of each variable (first element for arrays) */")
+    done: set[str] = set()
+    for v in model.variables:
+        if v.base in done:
+            continue
+        done.add(v.base)
+        prefix = {"Real": "IR", "Integer": "II", "Boolean": "IB"}[v.type]
+        lines.append(f"#define {prefix}_{v.base} {v.index}")
+    lines.append("")
+    lines.append("/* value reference of each variable (first element for arrays) */")
+    done.clear()
+    for v in model.variables:
+        if v.base in done:
+            continue
+        done.add(v.base)
+        lines.append(f"#define VR_{v.base} {v.vr}")
+    lines.append("")
+    lines.append("static const VarInfo MODEL_VARIABLES[N_VARIABLES] = {")
+    for v in model.variables:
+        flags = []
+        if v.positive:
+            flags.append("VF_POSITIVE")
+        if v.minimum is not None:
+            flags.append("VF_MIN")
+        if v.maximum is not None:
+            flags.append("VF_MAX")
+        if v.state:
+            flags.append("VF_STATE")
+        if v.derivative_of:
+            flags.append("VF_DERIVATIVE")
+        if v.initial == "exact" or v.causality in {"parameter", "input"}:
+            flags.append("VF_EXACT")
+        lines.append(
+            f'    {{"{v.name}", {C_TYPE[v.type]}, {C_CAUS[v.causality]}, {C_VARI[v.variability]}, '
+            f"{v.index}, {_c_double(v.start)}, {_c_double(v.minimum)}, {_c_double(v.maximum)}, "
+            f"{' | '.join(flags) if flags else '0'}}},"
+        )
+    lines.append("};")
+    lines.append("")
+    if states:
+        lines.append("static const int STATE_INDEX[N_STATES] = {")
+        lines.append("    " + ", ".join(str(v.index) for v in states))
+        lines.append("};")
+        lines.append("static const int DERIVATIVE_INDEX[N_STATES] = {")
+        lines.append("    " + ", ".join(str(v.index) for v in ders))
+        lines.append("};")
+    else:
+        lines.append("static const int STATE_INDEX[1] = {0};")
+        lines.append("static const int DERIVATIVE_INDEX[1] = {0};")
+    lines.append("")
+    lines.append("#endif /* MODEL_VARS_H */")
+    return "\n".join(lines) + "\n"
+
+
+def render_markdown(model: Model) -> str:
+    """Render the variable table as Markdown."""
+    rows = [
+        f"# {model.name}",
+        "",
+        model.description,
+        "",
+        f"GUID `{model.guid}` (generated from `fmus/{model.name}/model.toml`; do not edit).",
+        "",
+    ]
+    if model.dims:
+        rows.append("Structural sizes: " + ", ".join(f"{k} = {v}" for k, v in model.dims.items()))
+        rows.append("")
+    rows += [
+        "| vr | name | causality | variability | type | unit | start | description |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for v in model.variables:
+        if v.derivative_of:
+            continue
+        start = "" if v.start is None or v.initial == "calculated" else _fmt(v.start)
+        kind = "state" if v.state else v.causality
+        rows.append(
+            f"| {v.vr} | `{v.name}` | {kind} | {v.variability} | {v.type} | {v.unit or ''} | "
+            f"{start} | {v.description} |"
+        )
+    return "\n".join(rows) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("definition", type=Path)
+    ap.add_argument("outdir", type=Path)
+    ap.add_argument("--dim", action="append", default=[], help="NAME=VALUE structural size")
+    args = ap.parse_args(argv)
+    dims = {}
+    for item in args.dim:
+        key, _, value = item.partition("=")
+        dims[key] = int(value)
+    try:
+        model = load(args.definition, dims)
+    except DefinitionError as exc:
+        print(f"codegen: {exc}", file=sys.stderr)
+        return 1
+    args.outdir.mkdir(parents=True, exist_ok=True)
+    for fname, text in (
+        ("modelDescription.xml", render_xml(model)),
+        ("model_vars.h", render_header(model)),
+        (f"{model.name}.md", render_markdown(model)),
+    ):
+        target = args.outdir / fname
+        # write only on change so that CMake does not rebuild needlessly
+        if not target.exists() or target.read_text() != text:
+            target.write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,38 @@
+/* Types shared by the generated variable table (model_vars.h) and the runtime. */
+#ifndef RUNTIME_TYPES_H
+#define RUNTIME_TYPES_H
+
+typedef enum { VT_REAL, VT_INTEGER, VT_BOOLEAN } VarType;
+
+typedef enum {
+    CA_PARAMETER,
+    CA_CALCULATED_PARAMETER,
+    CA_INPUT,
+    CA_OUTPUT,
+    CA_LOCAL
+} VarCausality;
+
+typedef enum { VA_CONSTANT, VA_FIXED, VA_TUNABLE, VA_DISCRETE, VA_CONTINUOUS } VarVariability;
+
+enum {
+    VF_POSITIVE = 1u << 0,   /* value must be > 0 */
+    VF_MIN = 1u << 1,        /* value must be >= min */
+    VF_MAX = 1u << 2,        /* value must be <= max */
+    VF_STATE = 1u << 3,      /* continuous state */
+    VF_DERIVATIVE = 1u << 4, /* derivative of a state */
+    VF_EXACT = 1u << 5       /* initial="exact" (settable before initialization) */
+};
+
+typedef struct {
+    const char *name;
+    VarType type;
+    VarCausality causality;
+    VarVariability variability;
+    int index; /* position in the storage array of its type */
+    double start;
+    double min;
+    double max;
+    unsigned flags;
+} VarInfo;
+
+#endif /* RUNTIME_TYPES_H */
