@@ -59,7 +59,7 @@ function(add_fmu KIND)
     DEPENDS ${KIND} ${gen}/modelDescription.xml ${gen}/${KIND}.md ${FMU_COMMON}/runtime.h ${FMU_COMMON}/runtime_types.h
     COMMENT "Packing ${KIND}.fmu")
   add_custom_target(${KIND}_fmu ALL DEPENDS ${fmu})
-  install(FILES ${fmu} DESTINATION orchestrator/fmus)
+  install(FILES ${fmu} DESTINATION orchestrator/_built)
 endfunction()
 
 add_fmu(SynchronousGenerator)

@@ -1,0 +1,100 @@
+"""Quick self-checks of the built FMUs: validation and flat runs (``mgcosim fmus check``).
+
+A flat run starts a unit from an operating point against fixed inputs and checks that
+nothing moves, in Co-Simulation and in Model Exchange.  Each FMU kind registers one in
+:data:`FLAT_RUNS`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from fmpy import simulate_fmu
+from fmpy.validation import validate_fmu
+
+from orchestrator import fmus
+
+__all__ = ["FlatResult", "FLAT_RUNS", "sg_operating_point", "flat_run_sg", "run_all"]
+
+
+@dataclass
+class FlatResult:
+    """Largest drift of the watched outputs over a flat run."""
+
+    kind: str
+    interface: str
+    drift: dict[str, float]
+    limits: dict[str, float]
+
+    @property
+    def ok(self) -> bool:
+        return all(self.drift[k] < self.limits[k] for k in self.limits)
+
+
+def sg_operating_point(p: float = 0.6, q: float = 0.2, v: float = 1.0, theta: float = 0.0):
+    """Start values of a SynchronousGenerator at P, Q given on its own rating.
+
+    The interface of the FMU is in system per unit, so P and Q are converted with
+    S_rated / S_base taken from the FMU's own defaults.
+    """
+    sv = fmus.start_values("SynchronousGenerator")
+    k = sv["S_rated"] / sv["S_base"]
+    return {
+        "P0": p * k,
+        "Q0": q * k,
+        "V0": v,
+        "theta0": theta,
+        "V_re": v * np.cos(theta),
+        "V_im": v * np.sin(theta),
+    }
+
+
+def flat_run_sg(interface: str = "CoSimulation", stop: float = 10.0) -> FlatResult:
+    """Flat run of the SynchronousGenerator against a fixed voltage source."""
+    start = sg_operating_point()
+    res = simulate_fmu(
+        str(fmus.fmu_path("SynchronousGenerator")),
+        fmi_type=interface,
+        start_values=start,
+        stop_time=stop,
+        step_size=1e-3,
+        output_interval=1e-3,
+        output=["omega", "P_e", "Q_e", "P_m"],
+        solver="CVode",
+    )
+    return FlatResult(
+        "SynchronousGenerator",
+        interface,
+        {
+            "speed deviation [pu]": float(np.max(np.abs(res["omega"] - 1.0))),
+            "dP_e [pu]": float(np.max(np.abs(res["P_e"] - start["P0"]))),
+        },
+        {"speed deviation [pu]": 1e-9, "dP_e [pu]": 1e-7},
+    )
+
+
+#: kind -> flat-run function(interface) -> FlatResult
+FLAT_RUNS: dict[str, Callable[[str], FlatResult]] = {"SynchronousGenerator": flat_run_sg}
+
+
+def run_all(verbose: bool = True) -> bool:
+    """Validate every built FMU and run its flat test in CS and ME; True if all pass."""
+    ok = True
+    for kind in fmus.available():
+        problems = validate_fmu(str(fmus.fmu_path(kind)))
+        if verbose:
+            print(f"{kind}: modelDescription.xml {'valid' if not problems else 'INVALID'}")
+            for p in problems:
+                print(f"  {p}")
+        ok &= not problems
+        if kind not in FLAT_RUNS:
+            continue
+        for interface in ("CoSimulation", "ModelExchange"):
+            r = FLAT_RUNS[kind](interface)
+            ok &= r.ok
+            if verbose:
+                text = ", ".join(f"{k} {v:.3g} (< {r.limits[k]:g})" for k, v in r.drift.items())
+                print(f"  flat run {interface}: {'ok' if r.ok else 'FAIL'}: {text}")
+    return ok
