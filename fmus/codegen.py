@@ -218,19 +218,28 @@ def load(path: Path, dim_overrides: dict[str, int] | None = None) -> Model:
             else:
                 initial = "exact"
         dim = spec.get("dim")
-        if dim is None:
-            count, array = 1, False
-        elif isinstance(dim, str):
-            if dim not in dims:
-                raise _err(path, where, f"dimension {dim!r} is not in [dims]")
-            count, array = dims[dim], True
-        else:
-            count, array = int(dim), True
+        shape: list[int] = []
+        for d in [] if dim is None else (dim if isinstance(dim, list) else [dim]):
+            if isinstance(d, str):
+                if d not in dims:
+                    raise _err(path, where, f"dimension {d!r} is not in [dims]")
+                shape.append(dims[d])
+            else:
+                shape.append(int(d))
+        count = 1
+        for d in shape:
+            count *= d
         starts = start if isinstance(start, list) else [start] * count
         if len(starts) != count:
-            raise _err(path, where, f"{len(starts)} start values for dimension {count}")
+            raise _err(path, where, f"{len(starts)} start values for {count} elements")
         for k in range(count):
-            fmi_name = f"{vname}[{k + 1}]" if array else vname
+            # row-major: element k of shape (a, b) is [k // b + 1, k % b + 1]
+            idx, rest = [], k
+            for d in reversed(shape):
+                idx.append(rest % d + 1)
+                rest //= d
+            subscript = ",".join(str(i) for i in reversed(idx))
+            fmi_name = f"{vname}[{subscript}]" if shape else vname
             v = Var(
                 name=fmi_name,
                 base=vname,
