@@ -25,11 +25,12 @@ import argparse
 import hashlib
 import re
 import sys
-import tomllib
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from xml.sax.saxutils import escape
+
+import tomllib
 
 CAUSALITIES = {"parameter", "calculatedParameter", "input", "output", "local"}
 VARIABILITIES = {"constant", "fixed", "tunable", "discrete", "continuous"}
@@ -205,7 +206,9 @@ def load(path: Path, dim_overrides: dict[str, int] | None = None) -> Model:
         if "description" not in spec:
             raise _err(path, where, "every variable needs a description")
         if vtype == "Real" and caus in {"parameter", "input", "output"} and "unit" not in spec:
-            raise _err(path, where, "every Real parameter, input and output needs a unit ('1' if none)")
+            raise _err(
+                path, where, "every Real parameter, input and output needs a unit ('1' if none)"
+            )
         start = spec.get("start")
         if caus in {"parameter", "input"} and start is None:
             raise _err(path, where, f"a {caus} needs a start value")
@@ -322,7 +325,7 @@ def render_xml(model: Model) -> str:
         f'  description="{escape(model.description)}"',
         '  generationTool="mgcosim fmus/codegen.py"',
         '  variableNamingConvention="structured"',
-        f'  numberOfEventIndicators="0">',
+        '  numberOfEventIndicators="0">',
         "",
         "  <ModelExchange",
         f'    modelIdentifier="{model.name}"',
@@ -358,7 +361,8 @@ def render_xml(model: Model) -> str:
     out.append("  </LogCategories>")
     out.append("")
     out.append(
-        f'  <DefaultExperiment startTime="0" stopTime="{_fmt(model.stop)}" stepSize="{_fmt(model.step)}"/>'
+        f'  <DefaultExperiment startTime="0" stopTime="{_fmt(model.stop)}" '
+        f'stepSize="{_fmt(model.step)}"/>'
     )
     out.append("")
     out.append("  <ModelVariables>")

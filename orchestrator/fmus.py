@@ -18,7 +18,7 @@ from __future__ import annotations
 import os
 import shutil
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 from fmpy import read_model_description
@@ -83,7 +83,7 @@ class FmuInfo:
     n_states: int
 
 
-@lru_cache(maxsize=None)
+@cache
 def _model_description(path: Path):
     return read_model_description(str(path))
 

@@ -23,14 +23,25 @@
 
 /* ---------------------------------------------------------------- logging */
 
+/* The logger gets the finished text as its format string with no arguments (importers such
+ * as fmpy cannot read variadic arguments), so every '%' is doubled. */
+static void emit(ModelInstance *comp, fmi2Status status, const char *category, const char *msg) {
+    char safe[2 * MSG_LEN];
+    size_t i, n = 0;
+    for (i = 0; msg[i] && n + 2 < sizeof safe; i++) {
+        if (msg[i] == '%') safe[n++] = '%';
+        safe[n++] = msg[i];
+    }
+    safe[n] = 0;
+    comp->cb.logger(comp->cb.componentEnvironment, comp->instance_name, status, category, safe);
+}
+
 static void vlog(ModelInstance *comp, fmi2Status status, const char *category, const char *fmt,
                  va_list ap) {
     char msg[MSG_LEN];
     if (!comp || !comp->cb.logger) return;
     vsnprintf(msg, sizeof msg, fmt, ap);
-    /* the message is passed as an argument: it may contain '%' */
-    comp->cb.logger(comp->cb.componentEnvironment, comp->instance_name, status, category, "%s",
-                    msg);
+    emit(comp, status, category, msg);
 }
 
 void log_error(ModelInstance *comp, const char *fmt, ...) {
@@ -49,10 +60,7 @@ void log_event(ModelInstance *comp, const char *fmt, ...) {
 }
 
 static void log_call(ModelInstance *comp, const char *fname) {
-    if (comp->logging_on && (comp->log_mask & 8u)) {
-        comp->cb.logger(comp->cb.componentEnvironment, comp->instance_name, fmi2OK, "logAll",
-                        "%s", fname);
-    }
+    if (comp->logging_on && (comp->log_mask & 8u)) emit(comp, fmi2OK, "logAll", fname);
 }
 
 const char *var_name(int vr) {

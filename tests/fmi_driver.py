@@ -1,0 +1,146 @@
+"""A thin FMI 2.0 driver for tests: fmpy underneath, with a logger that records messages.
+
+Every call returns its fmi2Status instead of raising, so tests can assert on errors and on
+the message the FMU logged.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
+    FMU2Model,
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2CoSimulation,
+    fmi2ModelExchange,
+    fmi2StepFinishedTYPE,
+)
+
+OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
+
+_calloc = ctypes.CDLL(None).calloc
+_calloc.restype = ctypes.c_void_p
+_calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
+_free = ctypes.CDLL(None).free
+_free.argtypes = [ctypes.c_void_p]
+
+
+class Driver:
+    """One FMU instance driven through raw fmi2 calls.
+
+    Parameters
+    ----------
+    fmu : path
+        The .fmu file.
+    interface : {"CS", "ME"}
+    guid : str, optional
+        Override the GUID passed to fmi2Instantiate (to test the mismatch check).
+    resource_location : str, optional
+        Override fmuResourceLocation.
+    """
+
+    def __init__(self, fmu, interface="CS", guid=None, resource_location=None, unzip=None):
+        self.md = read_model_description(str(fmu))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.var = {v.name: v for v in self.md.modelVariables}
+        self.unzip = unzip or extract(str(fmu))
+        cls = FMU2Slave if interface == "CS" else FMU2Model
+        ident = (self.md.coSimulation or self.md.modelExchange).modelIdentifier
+        self.fmu = cls(
+            guid=self.md.guid, unzipDirectory=self.unzip, modelIdentifier=ident, instanceName="t"
+        )
+        self.messages: list[tuple[int, str, str]] = []
+        # the raw ctypes functions: fmpy's wrappers raise on an error status
+        self.raw = self.fmu._functions
+
+        def logger(env, name, status, category, message):
+            self.messages.append((status, category.decode(), message.decode()))
+
+        self._cb = fmi2CallbackFunctions()
+        self._cb.logger = fmi2CallbackLoggerTYPE(logger)
+        self._cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(lambda n, s: _calloc(n, s))
+        self._cb.freeMemory = fmi2CallbackFreeMemoryTYPE(lambda p: _free(p))
+        self._cb.stepFinished = fmi2StepFinishedTYPE()
+        self._cb.componentEnvironment = None
+        location = (
+            resource_location
+            if resource_location is not None
+            else (Path(self.unzip) / "resources").as_uri()
+        )
+        kind = fmi2CoSimulation if interface == "CS" else fmi2ModelExchange
+        self.c = self.raw["fmi2Instantiate"](
+            b"t",
+            kind,
+            (guid or self.md.guid).encode(),
+            location.encode(),
+            ctypes.byref(self._cb),
+            0,
+            0,
+        )
+        self.interface = interface
+
+    @property
+    def ok(self) -> bool:
+        return bool(self.c)
+
+    def last_error(self) -> str:
+        errs = [m for s, _, m in self.messages if s >= ERROR]
+        return errs[-1] if errs else ""
+
+    # -- raw calls returning the status
+    def init(self, start: dict | None = None, t0: float = 0.0) -> int:
+        st = self.raw["fmi2SetupExperiment"](self.c, 0, 0.0, t0, 0, 0.0)
+        if st:
+            return st
+        for name, value in (start or {}).items():
+            st = self.set(name, value)
+            if st:
+                return st
+        st = self.raw["fmi2EnterInitializationMode"](self.c)
+        if st:
+            return st
+        return self.raw["fmi2ExitInitializationMode"](self.c)
+
+    def set(self, name: str, value) -> int:
+        v = self.var[name]
+        ref = (ctypes.c_uint * 1)(v.valueReference)
+        if v.type == "Real":
+            return self.raw["fmi2SetReal"](self.c, ref, 1, (ctypes.c_double * 1)(value))
+        if v.type == "Boolean":
+            return self.raw["fmi2SetBoolean"](self.c, ref, 1, (ctypes.c_int * 1)(int(bool(value))))
+        return self.raw["fmi2SetInteger"](self.c, ref, 1, (ctypes.c_int * 1)(int(value)))
+
+    def set_reals(self, values: dict) -> int:
+        names = list(values)
+        refs = (ctypes.c_uint * len(names))(*[self.vr[n] for n in names])
+        vals = (ctypes.c_double * len(names))(*[values[n] for n in names])
+        return self.raw["fmi2SetReal"](self.c, refs, len(names), vals)
+
+    def get(self, name: str):
+        v = self.var[name]
+        ref = (ctypes.c_uint * 1)(v.valueReference)
+        if v.type == "Real":
+            out = (ctypes.c_double * 1)()
+            st = self.raw["fmi2GetReal"](self.c, ref, 1, out)
+        else:
+            out = (ctypes.c_int * 1)()
+            fn = self.fmu.fmi2GetBoolean if v.type == "Boolean" else self.fmu.fmi2GetInteger
+            st = fn(self.c, ref, 1, out)
+        if st:
+            raise RuntimeError(f"get {name}: status {st}: {self.last_error()}")
+        return out[0]
+
+    def step(self, t: float, h: float) -> int:
+        return self.raw["fmi2DoStep"](self.c, t, h, 1)
+
+    def free(self):
+        if self.c:
+            self.raw["fmi2FreeInstance"](self.c)
+            self.c = None
+        self.fmu.freeLibrary()
