@@ -81,7 +81,7 @@ def linearize(
     for name in [*inputs, *outputs, *(start or {})]:
         if name not in vr:
             raise ValueError(f"{Path(fmu).name} has no variable {name!r}")
-    states = [d.derivative.name for d in md.derivatives]
+    states = [d.variable.derivative.name for d in md.derivatives]
     nx, nu, ny = len(states), len(inputs), len(outputs)
     unzip = extract(str(fmu))
     model = FMU2Model(

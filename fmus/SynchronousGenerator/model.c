@@ -106,11 +106,12 @@ fmi2Status model_initialize(ModelInstance *comp) {
     R(V_ref) = R(V0) + R(E_fd) / R(Ka);
     /* air-gap power = terminal power + stator loss */
     R(T_e) = (vd + R(Rs) * id) * id + (vq + R(Rs) * iq) * iq;
-    R(P_ref) = R(T_e);
-    R(x_g1) = R(P_ref);
+    /* the governor reference absorbs the initial dFR so any initial input is an equilibrium */
+    R(P_ref) = R(T_e) - R(dFR) * R(S_base) / R(S_rated);
+    R(x_g1) = R(T_e);
     R(x_g2) = 0.0;
-    R(x_g3) = R(P_ref);
-    R(Pmech) = R(P_ref);
+    R(x_g3) = R(T_e);
+    R(Pmech) = R(T_e);
     {
         const double z2 = R(Rs) * R(Rs) + R(Xppd) * R(Xppd);
         R(G_N) = k * R(Rs) / z2;
