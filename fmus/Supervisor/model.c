@@ -1,0 +1,379 @@
+/* Supervisor equations (see README.md in this folder for the math and the protocol).
+ *
+ *   df      = sum_g w_g (omega_g - 1) / sum_g w_g,  w_g = M_g S_rated_g            (13)
+ *   SFC(df) = (s P_f + I_f) / (s (s T_L + 1)) df      states x_I (integral), z (low-pass)
+ *   h       = s T_L SFC(df) / (s T_H + 1)             state h
+ *   sfc_sg[g] = -alpha_g z_s,   sfc_ig[i] = -(beta_i z_s + gamma_i h_s)               (21)-(23)
+ *             (z_s, h_s: z, h sampled and held every T_s, or z, h when sampled = false)
+ *   ffc_sg[g] = sum_j (off_sg[j,g] + S_jg(s) nr_j),  ffc_ig[i] likewise with H_ji(s)   (27)-(29)
+ *   dFR_sg = sfc_sg + ffc_sg,   dFR_ig = sfc_ig + ffc_ig
+ *
+ * The FFC filters S_jg(s), H_ji(s) are given by tunable coefficients N(s) = sum b_c s^c
+ * (c = 0..NC), D(s) = 1 + sum a_c s^c (c = 1..NC), checked (proper, Hurwitz, finite) and
+ * realized in controllable canonical form when slot j is committed (op_id[j] changes).
+ */
+#include <math.h>
+#include <string.h>
+
+#include "runtime.h"
+
+#if DIM_NC1 != DIM_NC + 1
+#error "Supervisor: the dimension NC1 must be NC + 1 (override both together)"
+#endif
+
+#define SUM_TOL 1e-9
+
+enum { KIND_S = 0, KIND_H = 1 };
+
+static const char *const KIND_NUM[2] = {"S_num", "H_num"};
+static const char *const KIND_DEN[2] = {"S_den", "H_den"};
+static const char *const KIND_DG[2] = {"SG", "IG"};
+
+/* number of DGs of a filter kind */
+static int n_dg(int kind) { return kind == KIND_S ? DIM_G : DIM_I; }
+
+/* first coefficient of slot j, DG k in the parameter arrays */
+static const double *num_of(ModelInstance *comp, int kind, int j, int k) {
+    return kind == KIND_S ? &RA(S_num, (j * DIM_G + k) * DIM_NC1)
+                          : &RA(H_num, (j * DIM_I + k) * DIM_NC1);
+}
+
+static const double *den_of(ModelInstance *comp, int kind, int j, int k) {
+    return kind == KIND_S ? &RA(S_den, (j * DIM_G + k) * DIM_NC)
+                          : &RA(H_den, (j * DIM_I + k) * DIM_NC);
+}
+
+static double *states_of(ModelInstance *comp, int kind, int j, int k) {
+    return kind == KIND_S ? &RA(xS, (j * DIM_G + k) * DIM_NC) : &RA(xH, (j * DIM_I + k) * DIM_NC);
+}
+
+static double *ders_of(ModelInstance *comp, int kind, int j, int k) {
+    return kind == KIND_S ? &RA(der_xS, (j * DIM_G + k) * DIM_NC)
+                          : &RA(der_xH, (j * DIM_I + k) * DIM_NC);
+}
+
+static double *offset_of(ModelInstance *comp, int kind, int j, int k) {
+    return kind == KIND_S ? &RA(off_sg, j * DIM_G + k) : &RA(off_ig, j * DIM_I + k);
+}
+
+static Filter *filter_of(ModelInstance *comp, int kind, int j, int k) {
+    return kind == KIND_S ? &DATA.fs[j][k] : &DATA.fh[j][k];
+}
+
+static int op_id(ModelInstance *comp, int j) { return comp->s.i[II_op_id + j]; }
+
+/* Routh-Hurwitz test of p(s) = sum_{k=0}^{n} p[k] s^k with p[n] > 0.  Returns 1 if every
+ * root has a negative real part; else 0 with the failing row (row r belongs to s^(n-r))
+ * and its first-column value. */
+static int hurwitz(const double *p, int n, int *bad_row, double *bad_value) {
+    double r[DIM_NC + 1][DIM_NC / 2 + 2];
+    const int cols = n / 2 + 1;
+    int i, k;
+    memset(r, 0, sizeof r);
+    for (k = 0; k <= n; k++) r[k % 2][k / 2] = p[n - k];
+    for (i = 0; i <= n; i++) {
+        if (i >= 2) {
+            for (k = 0; k < cols; k++)
+                r[i][k] = (r[i - 1][0] * r[i - 2][k + 1] - r[i - 2][0] * r[i - 1][k + 1]) /
+                          r[i - 1][0];
+        }
+        if (!(r[i][0] > 0.0) || !isfinite(r[i][0])) {
+            *bad_row = i;
+            *bad_value = r[i][0];
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* Check the coefficient set of slot j (0-based), DG k (0-based) of a kind and realize it.
+ * Returns 1 on success; else logs what is wrong, naming the DG and the coefficient. */
+static int build_filter(ModelInstance *comp, int kind, int j, int k, Filter *f) {
+    const double *b = num_of(comp, kind, j, k);
+    const double *a = den_of(comp, kind, j, k); /* a[c - 1] is the coefficient of s^c */
+    const char *nn = KIND_NUM[kind], *dn = KIND_DEN[kind], *dg = KIND_DG[kind];
+    const int J = j + 1, K = k + 1;
+    double p[DIM_NC1];
+    int c, n = 0, m = -1, row;
+    double an, bad;
+
+    for (c = 0; c < DIM_NC1; c++) {
+        if (!isfinite(b[c])) {
+            log_error(comp, "Supervisor: FFC of %s %d, slot %d: %s[%d,%d,%d] = %g is not finite",
+                      dg, K, J, nn, J, K, c + 1, b[c]);
+            return 0;
+        }
+        if (b[c] != 0.0) m = c;
+    }
+    p[0] = 1.0;
+    for (c = 1; c <= DIM_NC; c++) {
+        p[c] = a[c - 1];
+        if (!isfinite(p[c])) {
+            log_error(comp, "Supervisor: FFC of %s %d, slot %d: %s[%d,%d,%d] = %g is not finite",
+                      dg, K, J, dn, J, K, c, p[c]);
+            return 0;
+        }
+        if (p[c] != 0.0) n = c;
+    }
+    if (m > n) {
+        log_error(comp,
+                  "Supervisor: FFC of %s %d, slot %d is improper: %s[%d,%d,%d] = %g (coefficient "
+                  "of s^%d) is nonzero but the denominator has degree %d",
+                  dg, K, J, nn, J, K, m + 1, b[m], m, n);
+        return 0;
+    }
+    /* Hurwitz: all coefficients positive (necessary), then the Routh array */
+    for (c = 1; c <= n; c++) {
+        if (!(p[c] > 0.0)) {
+            log_error(comp,
+                      "Supervisor: FFC of %s %d, slot %d is not stable (denominator not Hurwitz): "
+                      "%s[%d,%d,%d] = %g (coefficient of s^%d) must be > 0 (the s^0 "
+                      "coefficient is 1)",
+                      dg, K, J, dn, J, K, c, p[c], c);
+            return 0;
+        }
+    }
+    if (!hurwitz(p, n, &row, &bad)) {
+        log_error(comp,
+                  "Supervisor: FFC of %s %d, slot %d is not stable (denominator %s[%d,%d,1..%d] "
+                  "not Hurwitz): the Routh array's first column is %g in the row of s^%d",
+                  dg, K, J, dn, J, K, n, bad, n - row);
+        return 0;
+    }
+    /* controllable canonical form of N(s)/D(s), monic denominator */
+    an = p[n];
+    memset(f, 0, sizeof *f);
+    f->n = n;
+    f->d = b[n] / an;
+    for (c = 0; c < n; c++) {
+        f->a[c] = p[c] / an;
+        f->c[c] = b[c] / an - f->d * f->a[c];
+        if (!isfinite(f->a[c]) || !isfinite(f->c[c])) {
+            log_error(comp,
+                      "Supervisor: FFC of %s %d, slot %d: the leading denominator coefficient "
+                      "%s[%d,%d,%d] = %g is so small that the normalized filter is not finite",
+                      dg, K, J, dn, J, K, n, an);
+            return 0;
+        }
+    }
+    if (!isfinite(f->d)) {
+        log_error(comp, "Supervisor: FFC of %s %d, slot %d: feedthrough %s[%d,%d,%d] / %s[%d,%d,%d] "
+                        "is not finite", dg, K, J, nn, J, K, n + 1, dn, J, K, n);
+        return 0;
+    }
+    return 1;
+}
+
+/* Output of one filter for input u (offset excluded). */
+static double filter_output(const Filter *f, const double *x, double u) {
+    double y = f->d * u;
+    int c;
+    for (c = 0; c < f->n; c++) y += f->c[c] * x[c];
+    return y;
+}
+
+/* Build every filter of slot j into fs/fh; 1 on success. */
+static int build_slot(ModelInstance *comp, int j, Filter *fs, Filter *fh) {
+    int k;
+    for (k = 0; k < DIM_G; k++)
+        if (!build_filter(comp, KIND_S, j, k, &fs[k])) return 0;
+    for (k = 0; k < DIM_I; k++)
+        if (!build_filter(comp, KIND_H, j, k, &fh[k])) return 0;
+    return 1;
+}
+
+/* Commit slot j: hand the present output over to the offsets, zero the states, install the
+ * new filters. */
+static void commit_slot(ModelInstance *comp, int j, const Filter *fs, const Filter *fh) {
+    const double u = RA(nr, j);
+    int kind, k;
+    for (kind = KIND_S; kind <= KIND_H; kind++) {
+        for (k = 0; k < n_dg(kind); k++) {
+            Filter *f = filter_of(comp, kind, j, k);
+            double *x = states_of(comp, kind, j, k);
+            *offset_of(comp, kind, j, k) += filter_output(f, x, u);
+            memset(x, 0, DIM_NC * sizeof *x);
+            *f = kind == KIND_S ? fs[k] : fh[k];
+        }
+    }
+    DATA.op_seen[j] = op_id(comp, j);
+}
+
+fmi2Status model_instantiate(ModelInstance *comp) {
+    (void)comp;
+    return fmi2OK;
+}
+
+void model_free(ModelInstance *comp) { (void)comp; }
+
+fmi2Status model_validate(ModelInstance *comp) {
+    const int before_init = (comp->state & (ST_INSTANTIATED | ST_INITIALIZATION)) != 0;
+    double sa = 0.0, sb = 0.0, sg = 0.0;
+    Filter fs[DIM_G], fh[DIM_I];
+    int k, j;
+
+    for (k = 0; k < DIM_G; k++) sa += RA(alpha, k);
+    for (k = 0; k < DIM_I; k++) {
+        sb += RA(beta, k);
+        sg += RA(gamma, k);
+    }
+    if (!(fabs(sa + sb - 1.0) <= SUM_TOL)) {
+        log_error(comp,
+                  "Supervisor: the participation factors must satisfy sum(alpha) + sum(beta) = 1 "
+                  "(within %g), got sum(alpha) = %.12g + sum(beta) = %.12g = %.12g",
+                  SUM_TOL, sa, sb, sa + sb);
+        return fmi2Error;
+    }
+    if (!(fabs(sg - 1.0) <= SUM_TOL)) {
+        log_error(comp,
+                  "Supervisor: the participation factors must satisfy sum(gamma) = 1 (within %g), "
+                  "got sum(gamma) = %.12g",
+                  SUM_TOL, sg);
+        return fmi2Error;
+    }
+    if (!require_positive(comp, "T_L", R(T_L)) || !require_positive(comp, "T_H", R(T_H)) ||
+        !require_positive(comp, "T_s", R(T_s)))
+        return fmi2Error;
+    if (!(isfinite(R(P_f)) && R(P_f) >= 0.0 && isfinite(R(I_f)) && R(I_f) >= 0.0)) {
+        log_error(comp, "Supervisor: P_f = %g and I_f = %g must be finite and >= 0", R(P_f),
+                  R(I_f));
+        return fmi2Error;
+    }
+
+    for (j = 0; j < DIM_NOP; j++) {
+        if (before_init) {
+            /* every set is checked now; model_initialize installs them */
+            if (!build_slot(comp, j, fs, fh)) return fmi2Error;
+        } else if (op_id(comp, j) != DATA.op_seen[j]) {
+            if (!build_slot(comp, j, fs, fh)) {
+                log_error(comp, "Supervisor: the coefficient set of slot %d (op_id[%d] = %d) is "
+                                "rejected", j + 1, j + 1, op_id(comp, j));
+                return fmi2Error;
+            }
+            commit_slot(comp, j, fs, fh);
+            log_event(comp, "Supervisor: slot %d committed operation %d at t = %.9g", j + 1,
+                      op_id(comp, j), comp->s.time);
+        }
+    }
+    return fmi2OK;
+}
+
+/* centre-of-inertia frequency deviation (13) */
+static double coi_deviation(ModelInstance *comp) {
+    double num = 0.0, den = 0.0;
+    int g;
+    for (g = 0; g < DIM_G; g++) {
+        const double w = RA(M, g) * RA(S_rated, g);
+        num += w * (RA(omega, g) - 1.0);
+        den += w;
+    }
+    return num / den;
+}
+
+static void schedule_sample(ModelInstance *comp) {
+    if (B(sampled)) {
+        comp->s.next_event_time = DATA.t0 + DATA.next_sample_k * R(T_s);
+        comp->s.next_event_defined = 1;
+    } else {
+        comp->s.next_event_defined = 0;
+    }
+}
+
+fmi2Status model_initialize(ModelInstance *comp) {
+    int j, kind, k;
+    R(x_I) = 0.0;
+    R(z) = 0.0;
+    R(h) = 0.0;
+    for (j = 0; j < DIM_NOP; j++) {
+        for (kind = KIND_S; kind <= KIND_H; kind++) {
+            for (k = 0; k < n_dg(kind); k++) {
+                memset(states_of(comp, kind, j, k), 0, DIM_NC * sizeof(double));
+                *offset_of(comp, kind, j, k) = 0.0;
+                /* validated just before by model_validate */
+                if (!build_filter(comp, kind, j, k, filter_of(comp, kind, j, k)))
+                    return fmi2Error;
+            }
+        }
+        DATA.op_seen[j] = op_id(comp, j);
+    }
+    /* first sample at the start time */
+    R(z_held) = R(z);
+    R(h_held) = R(h);
+    DATA.t0 = comp->s.time;
+    DATA.next_sample_k = 1.0;
+    schedule_sample(comp);
+    return fmi2OK;
+}
+
+fmi2Status model_derivatives(ModelInstance *comp) {
+    const double df = coi_deviation(comp);
+    const double w = R(P_f) * df + R(I_f) * R(x_I); /* (s P_f + I_f)/s df */
+    int j, kind, k, c;
+    R(der_x_I) = df;
+    R(der_z) = (w - R(z)) / R(T_L);
+    R(der_h) = ((w - R(z)) - R(h)) / R(T_H); /* s T_L z = w - z */
+    for (j = 0; j < DIM_NOP; j++) {
+        const double u = RA(nr, j);
+        for (kind = KIND_S; kind <= KIND_H; kind++) {
+            for (k = 0; k < n_dg(kind); k++) {
+                const Filter *f = filter_of(comp, kind, j, k);
+                const double *x = states_of(comp, kind, j, k);
+                double *dx = ders_of(comp, kind, j, k);
+                for (c = 0; c < DIM_NC; c++) dx[c] = 0.0;
+                if (f->n > 0) {
+                    double acc = u;
+                    for (c = 0; c + 1 < f->n; c++) dx[c] = x[c + 1];
+                    for (c = 0; c < f->n; c++) acc -= f->a[c] * x[c];
+                    dx[f->n - 1] = acc;
+                }
+            }
+        }
+    }
+    return fmi2OK;
+}
+
+fmi2Status model_outputs(ModelInstance *comp) {
+    const double df = coi_deviation(comp);
+    const double zs = B(sampled) ? R(z_held) : R(z);
+    const double hs = B(sampled) ? R(h_held) : R(h);
+    int j, g, i;
+    R(df) = df;
+    R(f_coi) = 1.0 + df;
+    for (g = 0; g < DIM_G; g++) {
+        double ffc = 0.0;
+        for (j = 0; j < DIM_NOP; j++) {
+            const double y = *offset_of(comp, KIND_S, j, g) +
+                             filter_output(&DATA.fs[j][g], states_of(comp, KIND_S, j, g), RA(nr, j));
+            RA(ffc_slot_sg, j * DIM_G + g) = y;
+            ffc += y;
+        }
+        RA(sfc_sg, g) = -RA(alpha, g) * zs;
+        RA(ffc_sg, g) = ffc;
+        RA(dFR_sg, g) = RA(sfc_sg, g) + ffc;
+    }
+    for (i = 0; i < DIM_I; i++) {
+        double ffc = 0.0;
+        for (j = 0; j < DIM_NOP; j++) {
+            const double y = *offset_of(comp, KIND_H, j, i) +
+                             filter_output(&DATA.fh[j][i], states_of(comp, KIND_H, j, i), RA(nr, j));
+            RA(ffc_slot_ig, j * DIM_I + i) = y;
+            ffc += y;
+        }
+        RA(sfc_ig, i) = -(RA(beta, i) * zs + RA(gamma, i) * hs);
+        RA(ffc_ig, i) = ffc;
+        RA(dFR_ig, i) = RA(sfc_ig, i) + ffc;
+    }
+    return fmi2OK;
+}
+
+fmi2Status model_event(ModelInstance *comp) {
+    double k;
+    if (!B(sampled)) return fmi2OK;
+    R(z_held) = R(z);
+    R(h_held) = R(h);
+    /* the next sample instant after now (robust against an importer that skipped one) */
+    k = floor((comp->s.time - DATA.t0) / R(T_s) + 1e-9) + 1.0;
+    DATA.next_sample_k = k > DATA.next_sample_k ? k : DATA.next_sample_k + 1.0;
+    schedule_sample(comp);
+    return fmi2OK;
+}
