@@ -98,3 +98,75 @@ def run_all(verbose: bool = True) -> bool:
                 text = ", ".join(f"{k} {v:.3g} (< {r.limits[k]:g})" for k, v in r.drift.items())
                 print(f"  flat run {interface}: {'ok' if r.ok else 'FAIL'}: {text}")
     return ok
+
+
+# ---------------------------------------------------------------------------------------------
+# InverterGenerator flat run (issue 3; owned by the InverterGenerator work, appended here)
+# ---------------------------------------------------------------------------------------------
+
+
+def ig_operating_point(p: float = 0.6, q: float = 0.2, v: float = 1.0, theta: float = 0.0):
+    """Start values of an InverterGenerator at P, Q given on its own rating.
+
+    Parameters
+    ----------
+    p, q : float
+        Active and reactive power at the terminal, pu of the inverter rating ``S_rated``.
+    v, theta : float
+        Terminal voltage magnitude (pu) and angle (rad, network frame).
+
+    Returns
+    -------
+    dict
+        ``P0``, ``Q0`` (system pu), ``V0``, ``theta0`` and consistent inputs ``V_re``, ``V_im``.
+    """
+    sv = fmus.start_values("InverterGenerator")
+    k = sv["S_rated"] / sv["S_base"]
+    return {
+        "P0": p * k,
+        "Q0": q * k,
+        "V0": v,
+        "theta0": theta,
+        "V_re": v * np.cos(theta),
+        "V_im": v * np.sin(theta),
+    }
+
+
+def flat_run_ig(interface: str = "CoSimulation", stop: float = 10.0) -> FlatResult:
+    """Flat run of the InverterGenerator against a fixed voltage source.
+
+    Parameters
+    ----------
+    interface : {"CoSimulation", "ModelExchange"}
+        FMI interface to simulate.
+    stop : float
+        Length of the run (s).
+
+    Returns
+    -------
+    FlatResult
+        Largest deviation of P_IG from P0 and of f_meas from 1 pu.
+    """
+    start = ig_operating_point()
+    res = simulate_fmu(
+        str(fmus.fmu_path("InverterGenerator")),
+        fmi_type=interface,
+        start_values=start,
+        stop_time=stop,
+        step_size=1e-3,
+        output_interval=1e-3,
+        output=["P_IG", "Q_IG", "f_meas"],
+        solver="CVode",
+    )
+    return FlatResult(
+        "InverterGenerator",
+        interface,
+        {
+            "dP_IG [pu]": float(np.max(np.abs(res["P_IG"] - start["P0"]))),
+            "f_meas deviation [pu]": float(np.max(np.abs(res["f_meas"] - 1.0))),
+        },
+        {"dP_IG [pu]": 1e-7, "f_meas deviation [pu]": 1e-9},
+    )
+
+
+FLAT_RUNS["InverterGenerator"] = flat_run_ig
