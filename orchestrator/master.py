@@ -290,6 +290,7 @@ class _Set:
         "lines",
         "signals",
         "names",
+        "_bus",
     )
 
     def __init__(self, unit: _Unit, items: list[tuple[str, object]], bus_view: np.ndarray):
@@ -469,9 +470,21 @@ class Master:
 
         plan: list[object] = []
         if self.ordering == "jacobi":
-            plan += [make_get(n, names) for n, names in reads.items() if names]
+            # link sources are read before any input changes (the Jacobi lag); values read
+            # only for recording are read after, so a recorded input shows what was set
+            linked = {(c.src, c.src_var) for c in self.connections}
+            plan += [
+                make_get(n, [v for v in names if (n, v) in linked])
+                for n, names in reads.items()
+                if any((n, v) in linked for v in names)
+            ]
             plan += [
                 _Set(self.units[n], items, self.bus_view) for n, items in sources.items() if items
+            ]
+            plan += [
+                make_get(n, [v for v in names if (n, v) not in linked])
+                for n, names in reads.items()
+                if any((n, v) not in linked for v in names)
             ]
         else:
             plan = self._feedthrough_plan(reads, sources, index, make_get)
@@ -487,6 +500,7 @@ class Master:
                 deps = self.units[n].feedthrough_inputs(v)
                 waits[(n, v)] = inputs if deps is None else deps
         linked = {n: {name for name, _ in items} for n, items in sources.items()}
+        line_src = {id(line): index[(c.src, c.src_var)] for c, line in self.lines}
         read_done: set[tuple[str, str]] = set()
         set_done: set[str] = set()
         plan: list[object] = []
@@ -519,7 +533,12 @@ class Master:
             for n, items in sources.items():
                 if not items or n in set_done:
                     continue
-                srcs = [s for _, s in items if isinstance(s, int)]
+                # zero-delay sources, also lossy or jittery ones (a packet may arrive at t)
+                srcs = [s for _, s in items if isinstance(s, int)] + [
+                    line_src[id(s)]
+                    for _, s in items
+                    if isinstance(s, DelayLine) and s.model.delay == 0
+                ]
                 keys = {k for k, i in index.items() if i in srcs}
                 if keys <= read_done:
                     plan.append(_Set(self.units[n], items, self.bus_view))
