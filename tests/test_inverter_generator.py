@@ -429,3 +429,31 @@ def test_zero_terminal_voltage_does_not_break_the_unit():
     assert np.isfinite(res).all()
     assert res[:, 2].max() <= p["I_max"] * (1 + 1e-9)
     assert res[-1, 1] == pytest.approx(start["P0"], abs=1e-4)
+
+
+def test_voltage_control_closed_form():
+    """A 0.02 pu drop of the source voltage: the terminal-voltage PI raises the reactive
+    reference by K_pV dV at once and K_iV dV per second (closed form, rating base), and Q_IG
+    follows the ramp through v_i(s) with the ramp lag T_E * slope; P_IG returns to P0."""
+    p = params()
+    k = k_rating()
+    start = checks.ig_operating_point(0.6, 0.2)
+    dv = 0.02
+    res = run_source(
+        start,
+        1.0,
+        1e-3,
+        vmag=lambda t: 1.0 - dv if t >= 0.5 else 1.0,
+        out=["Q_ref", "Q_IG", "P_IG"],
+    )
+    t, qref, qig, pig = res.T
+    on = t >= 0.5
+    q_cf = k * (0.2 + p["K_pV"] * dv + p["K_iV"] * dv * (t[on] - 0.5))
+    print(f"voltage control: max |Q_ref - closed form| {np.max(np.abs(qref[on] - q_cf)):.2e}")
+    assert np.max(np.abs(qref[on] - q_cf)) < 1e-12
+    assert np.max(np.abs(qref[~on] - start["Q0"])) < 1e-15
+    slope = k * p["K_iV"] * dv  # system pu per second
+    lag = q_cf[-1] - qig[-1]
+    print(f"voltage control: Q ramp lag {lag:.4e}, T_E * slope {p['T_E'] * slope:.4e}")
+    assert lag == pytest.approx(p["T_E"] * slope, rel=0.02)
+    assert pig[-1] == pytest.approx(start["P0"], abs=1e-5)
