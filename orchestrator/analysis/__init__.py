@@ -1,0 +1,1 @@
+"""The analytical microgrid model, FFC design and small-signal analysis (paper Secs. II-III)."""
