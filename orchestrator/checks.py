@@ -170,3 +170,49 @@ def flat_run_ig(interface: str = "CoSimulation", stop: float = 10.0) -> FlatResu
 
 
 FLAT_RUNS["InverterGenerator"] = flat_run_ig
+
+
+# ---------------------------------------------------------------------------------------------
+# Supervisor flat run (issue 5; owned by the Supervisor work, appended here)
+# ---------------------------------------------------------------------------------------------
+
+
+def flat_run_supervisor(interface: str = "CoSimulation", stop: float = 10.0) -> FlatResult:
+    """Flat run of the Supervisor: nominal speeds, no NR signal, default (zero) FFC filters.
+
+    Parameters
+    ----------
+    interface : {"CoSimulation", "ModelExchange"}
+        FMI interface to simulate.
+    stop : float
+        Length of the run (s); the SFC samples every T_s = 0.5 s on the way.
+
+    Returns
+    -------
+    FlatResult
+        Largest magnitude of the COI deviation and of every DG's dFR reference.
+    """
+    g = sum(1 for n in fmus.start_values("Supervisor") if n.startswith("alpha["))
+    i = sum(1 for n in fmus.start_values("Supervisor") if n.startswith("beta["))
+    names = [f"dFR_sg[{k}]" for k in range(1, g + 1)] + [f"dFR_ig[{k}]" for k in range(1, i + 1)]
+    res = simulate_fmu(
+        str(fmus.fmu_path("Supervisor")),
+        fmi_type=interface,
+        stop_time=stop,
+        step_size=1e-3,
+        output_interval=1e-2,
+        output=["df", *names],
+        solver="CVode",
+    )
+    return FlatResult(
+        "Supervisor",
+        interface,
+        {
+            "df [pu]": float(np.max(np.abs(res["df"]))),
+            "dFR [pu]": float(max(np.max(np.abs(res[n])) for n in names)),
+        },
+        {"df [pu]": 1e-15, "dFR [pu]": 1e-15},
+    )
+
+
+FLAT_RUNS["Supervisor"] = flat_run_supervisor
