@@ -457,3 +457,32 @@ def test_voltage_control_closed_form():
     print(f"voltage control: Q ramp lag {lag:.4e}, T_E * slope {p['T_E'] * slope:.4e}")
     assert lag == pytest.approx(p["T_E"] * slope, rel=0.02)
     assert pig[-1] == pytest.approx(start["P0"], abs=1e-5)
+
+
+def test_weak_grid_thevenin_source_is_stable():
+    """The unit behind a Thevenin source of short-circuit ratio 2 (X/R = 3, on its rating):
+    V = E_s + Z I from the state-only Norton current, so the coupling has no algebraic loop.
+    A dFR step settles to P0 + dFR (power balance) with no oscillation left."""
+    k = k_rating()
+    scr, xr, step, h = 2.0, 3.0, 0.01, 1e-3
+    z = k / scr * complex(math.cos(math.atan(xr)), math.sin(math.atan(xr)))  # system pu
+    op = checks.ig_operating_point(0.6, 0.2)
+    v0 = complex(op["V_re"], op["V_im"])
+    e_s = v0 - z * ((op["P0"] + 1j * op["Q0"]) / v0).conjugate()
+    d = Driver(fmus.fmu_path(KIND))
+    assert d.init(op) == OK
+    rows = []
+    for j in range(3000):
+        t = j * h
+        v = e_s + z * complex(d.get("I_re"), d.get("I_im"))
+        assert d.set_reals({"V_re": v.real, "V_im": v.imag, "dFR": step if t >= 0.5 else 0.0}) == OK
+        rows.append([t, d.get("P_IG"), d.get("f_meas")])
+        assert d.step(t, h) == OK, d.last_error()
+    d.free()
+    t, pig, f = np.array(rows).T
+    late = t >= 2.5
+    miss = pig[-1] - op["P0"] - step
+    print(f"weak grid: P_IG - (P0 + dFR) {miss:.2e}, ptp late {np.ptp(pig[late]):.2e}")
+    assert pig[-1] == pytest.approx(op["P0"] + step, abs=1e-6)
+    assert np.ptp(pig[late]) < 1e-7
+    assert np.max(np.abs(f - 1)) < 1e-3
