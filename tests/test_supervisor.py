@@ -29,6 +29,7 @@ import numpy as np
 import pytest
 from fmi_driver import ERROR, OK, Driver
 from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi2 import fmi2EventInfo
 from fmpy.validation import validate_fmu
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -337,16 +338,68 @@ def test_ffc_step_response_continuous(unzip):
     assert col["ffc_ig[1]"][0] == pytest.approx(float(ig1[0].num[0][0][0] / ig1[0].den[0][0][0]))
 
 
-def test_coefficient_delivery_takes_effect_at_event_and_slots_superpose(unzip):
+def run_me(unzip, start, n, h, actions=None, names=SG_OUT + IG_OUT):
+    """Model Exchange with a fixed-step RK4 written here; actions[k](d) run in event mode
+    at t_k, after which the continuous states are read again (see the README protocol)."""
+    d = driver(unzip, "ME")
+    assert d.init(start) == OK, d.last_error()
+    nx = sum(1 for v in d.md.modelVariables if v.name.startswith("der("))
+    x = (ctypes.c_double * nx)()
+    dx = (ctypes.c_double * nx)()
+    info = fmi2EventInfo()
+    raw = d.raw
+
+    def event_update():
+        assert raw["fmi2NewDiscreteStates"](d.c, ctypes.byref(info)) == OK, d.last_error()
+        assert not info.nextEventTimeDefined  # sampling is off here
+        assert raw["fmi2EnterContinuousTimeMode"](d.c) == OK
+        assert raw["fmi2GetContinuousStates"](d.c, x, nx) == OK
+
+    def f(t, xv):
+        assert raw["fmi2SetTime"](d.c, t) == OK
+        x[:] = xv
+        assert raw["fmi2SetContinuousStates"](d.c, x, nx) == OK
+        assert raw["fmi2GetDerivatives"](d.c, dx, nx) == OK, d.last_error()
+        return np.array(dx[:])
+
+    event_update()
+    xv = np.array(x[:])
+    out = np.zeros((n + 1, len(names)))
+    for k in range(n + 1):
+        t = k * h
+        if actions and k in actions:
+            assert raw["fmi2SetTime"](d.c, t) == OK
+            x[:] = xv
+            assert raw["fmi2SetContinuousStates"](d.c, x, nx) == OK
+            assert raw["fmi2EnterEventMode"](d.c) == OK
+            actions[k](d)
+            event_update()
+            xv = np.array(x[:])
+        f(t, xv)
+        out[k] = get_reals(d, names)
+        if k == n:
+            break
+        k1 = f(t, xv)
+        k2 = f(t + h / 2, xv + h / 2 * k1)
+        k3 = f(t + h / 2, xv + h / 2 * k2)
+        k4 = f(t + h, xv + h * k3)
+        xv = xv + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    d.free()
+    return {nm: out[:, j] for j, nm in enumerate(names)}
+
+
+@pytest.mark.parametrize("interface", ["CS", "ME"])
+def test_coefficient_delivery_takes_effect_at_event_and_slots_superpose(unzip, interface):
     """Slot 1: A from the start, NR at 0.2 s; a new set B delivered at 1.5 s (event), its
     NR at 2.0 s.  Slot 2: C delivered at 0.6 s, NR at 0.8 s, overlapping both."""
     (sgA, igA), (sgC, igC) = nr_step_case()
     p3 = p_model(k=0.1, tz=0.1, tp=0.25, tz2=0.02, tp2=0.05)
     sgB, igB = [ffc_sg_tf(g, p3) for g in range(4)], [ffc_ig_tf(i, p3) for i in range(4)]
-    h, n = 1e-3, 3000
+    # CS: 1 ms communication steps, 0.1 ms RK4 sub-steps; ME: RK4 of this file at 0.25 ms
+    h, t_end = (1e-3, 3.0) if interface == "CS" else (2.5e-4, 2.5)
+    n = round(t_end / h)
     start = {"sampled": False}
     start.update(sup.slot_parameters(1, sgA, igA))
-    vr = None
 
     def deliver(slot, op, sg, ig):
         def act(d):
@@ -361,29 +414,35 @@ def test_coefficient_delivery_takes_effect_at_event_and_slots_superpose(unzip):
     def nr(slot, v):
         return lambda d: d.set(f"nr[{slot}]", v)
 
-    actions = {
-        200: nr(1, 1.0),
-        600: deliver(2, 1, sgC, igC),
-        800: nr(2, 1.0),
-        1500: deliver(1, 7, sgB, igB),
-        2000: nr(1, 1.0),
+    schedule = {
+        0.2: nr(1, 1.0),
+        0.6: deliver(2, 1, sgC, igC),
+        0.8: nr(2, 1.0),
+        1.5: deliver(1, 7, sgB, igB),
+        2.0: nr(1, 1.0),
     }
-    del vr
-    col = run_cs(unzip, start, n, h, actions)
+    actions = {round(tk / h): act for tk, act in schedule.items()}
+    run = run_cs if interface == "CS" else run_me
+    col = run(unzip, start, n, h, actions)
     t = np.arange(n + 1) * h
+    k15 = round(1.5 / h)
     errs = {}
     for kind, tfs_a, tfs_b, tfs_c in (("sg", sgA, sgB, sgC), ("ig", igA, igB, igC)):
         for k in range(4):
             yA = step_ref(tfs_a[k], t, 0.2)
             # slot 1 holds A's output at 1.5 s from then on, B starts at 2.0 s
-            y1 = np.where(t < 1.5 - 1e-12, yA, yA[1500]) + step_ref(tfs_b[k], t, 2.0)
+            y1 = np.where(t < 1.5 - 1e-12, yA, yA[k15]) + step_ref(tfs_b[k], t, 2.0)
             y2 = step_ref(tfs_c[k], t, 0.8)
             ref = y1 + y2
             got = col[f"ffc_{kind}[{k + 1}]"]
             errs[f"ffc_{kind}[{k + 1}]"] = rel_err(got, ref)
             # the new set takes effect from the delivery on, not before
-            assert np.max(np.abs(got[:1500] - (yA + y2)[:1500])) / np.max(np.abs(ref)) < REL_TOL
-    print("relative errors (delivery + superposition):", {k: f"{v:.2e}" for k, v in errs.items()})
+            early = np.max(np.abs(got[:k15] - (yA + y2)[:k15])) / np.max(np.abs(ref))
+            assert early < REL_TOL
+    print(
+        f"relative errors (delivery + superposition, {interface}):",
+        {k: f"{v:.2e}" for k, v in errs.items()},
+    )
     assert max(errs.values()) < REL_TOL, errs
 
 
