@@ -1,0 +1,3 @@
+within MGCosim;
+package Generators "Distributed generators: the SynchronousGenerator and InverterGenerator FMUs"
+end Generators;

@@ -1,0 +1,3 @@
+within MGCosim;
+package Interfaces "Connectors and partial base classes"
+end Interfaces;

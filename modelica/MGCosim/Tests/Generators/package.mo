@@ -1,0 +1,3 @@
+within MGCosim.Tests;
+package Generators "Harnesses of MGCosim.Generators"
+end Generators;

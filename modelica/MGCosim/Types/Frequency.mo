@@ -1,0 +1,2 @@
+within MGCosim.Types;
+type Frequency = Real(final quantity = "Frequency", final unit = "Hz") "Frequency in hertz";

@@ -1,0 +1,2 @@
+within MGCosim.Types;
+type Inductance = Real(final quantity = "Inductance", final unit = "H") "Inductance in henries";

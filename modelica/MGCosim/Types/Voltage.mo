@@ -1,0 +1,2 @@
+within MGCosim.Types;
+type Voltage = Real(final quantity = "Voltage", final unit = "kV") "Voltage in kilovolts";
