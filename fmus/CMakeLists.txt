@@ -52,6 +52,15 @@ function(add_fmu KIND)
     target_link_options(${KIND} PRIVATE -fsanitize=${FMU_SANITIZE})
   endif()
 
+  # a kind's resources/ folder (e.g. the Network's default network data) goes into the archive
+  set(res_cmd "")
+  set(res_dir "")
+  set(res_files "")
+  if(EXISTS ${src}/resources)
+    file(GLOB res_files ${src}/resources/*)
+    set(res_cmd COMMAND ${CMAKE_COMMAND} -E copy_directory ${src}/resources ${stage}/resources)
+    set(res_dir resources)
+  endif()
   set(fmu ${FMU_OUTPUT_DIR}/${KIND}.fmu)
   add_custom_command(
     OUTPUT ${fmu}
@@ -62,8 +71,9 @@ function(add_fmu KIND)
     COMMAND ${CMAKE_COMMAND} -E copy ${FMU_COMMON}/runtime.c ${FMU_COMMON}/runtime.h ${FMU_COMMON}/runtime_types.h
             ${FMI2_HEADERS} ${model_c} ${model_h} ${gen}/model_vars.h ${stage}/sources/
     COMMAND ${CMAKE_COMMAND} -E copy ${gen}/${KIND}.md ${stage}/documentation/
-    COMMAND ${CMAKE_COMMAND} -E chdir ${stage} ${CMAKE_COMMAND} -E tar cf ${fmu} --format=zip modelDescription.xml binaries sources documentation
-    DEPENDS ${KIND} ${gen}/modelDescription.xml ${gen}/${KIND}.md ${FMU_COMMON}/runtime.h ${FMU_COMMON}/runtime_types.h
+    ${res_cmd}
+    COMMAND ${CMAKE_COMMAND} -E chdir ${stage} ${CMAKE_COMMAND} -E tar cf ${fmu} --format=zip modelDescription.xml binaries sources documentation ${res_dir}
+    DEPENDS ${KIND} ${gen}/modelDescription.xml ${gen}/${KIND}.md ${FMU_COMMON}/runtime.h ${FMU_COMMON}/runtime_types.h ${res_files}
     COMMENT "Packing ${KIND}.fmu")
   add_custom_target(${KIND}_fmu ALL DEPENDS ${fmu})
   install(FILES ${fmu} DESTINATION orchestrator/_built)

@@ -89,12 +89,16 @@ class Connection:
 
 @dataclass(order=True)
 class Event:
-    """A value set on a component's variable at an exact time (input or tunable parameter)."""
+    """A value set on a component's variable at an exact time (input or tunable parameter).
+
+    ``variable`` may also be a dict ``{name: value}`` of variables of one type, set in one
+    FMI call (``value`` is then ignored).  Events at the same time apply in list order.
+    """
 
     time: float
     component: str = field(compare=False)
-    variable: str = field(compare=False)
-    value: float | bool = field(compare=False)
+    variable: str | dict = field(compare=False)
+    value: float | bool | None = field(compare=False, default=None)
 
 
 @dataclass
@@ -220,6 +224,28 @@ class _Unit:
         else:
             st = self.raw["fmi2SetInteger"](self.c, ref, 1, (ctypes.c_int * 1)(int(value)))
             self.check(st, f"fmi2SetInteger({name})", t)
+
+    def set_values(self, values: dict, t: float) -> None:
+        """Set several variables of one type in one FMI call."""
+        names = list(values)
+        types = {self.var(n).type for n in names}
+        if len(types) != 1:
+            raise ValueError(f"{self.name}: one event sets variables of types {sorted(types)}")
+        vtype = types.pop()
+        n = len(names)
+        refs = (ctypes.c_uint * n)(*[self.var(x).valueReference for x in names])
+        label = names[0] if n == 1 else f"{names[0]}, ... ({n} values)"
+        if vtype == "Real":
+            buf = (ctypes.c_double * n)(*[float(values[x]) for x in names])
+            self.check(self._set_real(self.c, refs, n, buf), f"fmi2SetReal({label})", t)
+        elif vtype == "Integer":
+            buf = (ctypes.c_int * n)(*[int(values[x]) for x in names])
+            self.check(
+                self.raw["fmi2SetInteger"](self.c, refs, n, buf), f"fmi2SetInteger({label})", t
+            )
+        else:
+            buf = (ctypes.c_int * n)(*[int(bool(values[x])) for x in names])
+            self.check(self._set_bool(self.c, refs, n, buf), f"fmi2SetBoolean({label})", t)
 
     def get_value(self, name: str, t: float = 0.0):
         v = self.var(name)
@@ -669,7 +695,10 @@ class Master:
         eps = 1e-9 * max(1.0, abs(t))
         while ev and ev[0].time <= t + eps:
             e = ev.popleft()
-            self.units[e.component].set_value(e.variable, e.value, t)
+            if isinstance(e.variable, dict):
+                self.units[e.component].set_values(e.variable, t)
+            else:
+                self.units[e.component].set_value(e.variable, e.value, t)
 
     def _evaluate(self, t: float) -> None:
         """Bring every input up to date at communication point t."""
