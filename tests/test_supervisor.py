@@ -778,3 +778,89 @@ print("done")
 """
     res = run_sanitized(script, fmu_dir)
     assert "done" in res.stdout
+
+
+@st.composite
+def stable_filter(draw):
+    """A random proper, stable SISO filter of order 0..8: real poles and complex pairs in
+    -0.5 .. -60 1/s (damping >= 0.1), zeros anywhere, biproper or strictly proper."""
+    n = draw(st.integers(0, 8))
+    poles: list[complex] = []
+    while len(poles) < n:
+        if n - len(poles) >= 2 and draw(st.booleans()):
+            wn = draw(st.floats(0.5, 60.0))
+            zeta = draw(st.floats(0.1, 0.99))
+            wd = wn * math.sqrt(1 - zeta**2)
+            poles += [complex(-zeta * wn, wd), complex(-zeta * wn, -wd)]
+        else:
+            poles.append(complex(-draw(st.floats(0.5, 60.0)), 0.0))
+    m = draw(st.integers(0, n))
+    zeros = [draw(st.floats(-40.0, 40.0)) for _ in range(m)]
+    gain = draw(st.floats(0.05, 2.0)) * (1 if draw(st.booleans()) else -1)
+    den = np.real(np.poly(poles)) if poles else np.array([1.0])
+    num = gain * (np.poly(zeros) if zeros else np.array([1.0])) * den[-1]  # DC-ish scaling
+    return control.tf(num, den)
+
+
+@settings(
+    max_examples=6,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
+@given(st.lists(stable_filter(), min_size=16, max_size=16))
+def test_random_stable_filters_match_python_control(unzip, filters):
+    """16 random filters at once (2 slots x 8 DGs), NR steps at 0 s (slot 1) and 0.3 s
+    (slot 2): every ffc output against control.forced_response."""
+    sg = [filters[0:4], filters[8:12]]
+    ig = [filters[4:8], filters[12:16]]
+    start = {"sampled": False, "nr[1]": 1.0}
+    start.update(sup.slot_parameters(1, sg[0], ig[0]))
+    start.update(sup.slot_parameters(2, sg[1], ig[1]))
+    h, n = 1e-3, 1500
+    col = run_cs(unzip, start, n, h, {300: lambda d: d.set("nr[2]", 1.0)})
+    t = np.arange(n + 1) * h
+    for kind, tfs in (("sg", sg), ("ig", ig)):
+        for k in range(4):
+            ref = step_ref(tfs[0][k], t, 0.0) + step_ref(tfs[1][k], t, 0.3)
+            err = rel_err(col[f"ffc_{kind}[{k + 1}]"], ref)
+            assert err < REL_TOL, (kind, k, err, tfs[0][k], tfs[1][k])
+
+
+def test_fmu_state_restores_committed_sets_and_offsets(unzip):
+    """fmi2GetFMUstate/SetFMUstate take the active filters, offsets and op_id with them."""
+    (sgA, igA), _ = nr_step_case()
+    sgB = [1 / (0.2 * s + 1)] * 4
+    d = driver(unzip)
+    start = {"sampled": False, "nr[1]": 1.0}
+    start.update(sup.slot_parameters(1, sgA, igA))
+    assert d.init(start) == OK
+    t = 0.0
+    for _ in range(50):
+        assert d.step(t, 0.01) == OK
+        t += 0.01
+    state = ctypes.c_void_p()
+    assert d.raw["fmi2GetFMUstate"](d.c, ctypes.byref(state)) == OK
+
+    def continue_run(deliver):
+        if deliver:
+            sup.apply_delivery(RawSetter(d), d.vr, sup.delivery_steps(1, 1, sgB, []))
+            d.set("nr[1]", 1.0)
+        tt = t
+        for _ in range(30):
+            assert d.step(tt, 0.01) == OK
+            tt += 0.01
+        return get_reals(d, SG_OUT + IG_OUT)
+
+    y_plain = continue_run(False)
+    assert d.raw["fmi2SetFMUstate"](d.c, state) == OK
+    y_new = continue_run(True)
+    assert d.raw["fmi2SetFMUstate"](d.c, state) == OK
+    assert d.get("op_id[1]") == 0
+    y_plain2 = continue_run(False)
+    assert d.raw["fmi2SetFMUstate"](d.c, state) == OK
+    y_new2 = continue_run(True)  # the same op number commits again after the restore
+    assert np.array_equal(y_plain, y_plain2)
+    assert np.array_equal(y_new, y_new2)
+    assert np.max(np.abs(y_new - y_plain)) > 1e-3
+    assert d.raw["fmi2FreeFMUstate"](d.c, ctypes.byref(state)) == OK
+    d.free()
