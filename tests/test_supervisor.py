@@ -600,8 +600,9 @@ def test_unstable_set_committed_during_a_run_is_an_error(unzip):
     assert d.step(0.0, 0.01) == OK
     assert d.set_reals(coeffs([1.0], [2.0, -0.1, 1.0], "ig", index=4, slot=2)) == OK  # pending
     assert d.set("op_id[2]", 1) >= ERROR
-    msg = "\n".join(m for _, _, m in d.messages)
-    assert "IG 4, slot 2" in msg and "H_den[2,4,1]" in msg and "slot 2" in msg, msg
+    msg = d.last_error()
+    assert "IG 4, slot 2" in msg and "H_den[2,4,1]" in msg, msg
+    assert "commit of op_id[2] = 1 at t = 0.01 rejected" in msg, msg
     assert d.step(0.01, 0.01) >= ERROR  # error state: no more steps, no crash
     d.free()
 

@@ -13,6 +13,7 @@
  * realized in controllable canonical form when slot j is committed (op_id[j] changes).
  */
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "runtime.h"
@@ -88,7 +89,7 @@ static int hurwitz(const double *p, int n, int *bad_row, double *bad_value) {
 
 /* Check the coefficient set of slot j (0-based), DG k (0-based) of a kind and realize it.
  * Returns 1 on success; else logs what is wrong, naming the DG and the coefficient. */
-static int build_filter(ModelInstance *comp, int kind, int j, int k, Filter *f) {
+static int build_filter(ModelInstance *comp, int kind, int j, int k, Filter *f, const char *ctx) {
     const double *b = num_of(comp, kind, j, k);
     const double *a = den_of(comp, kind, j, k); /* a[c - 1] is the coefficient of s^c */
     const char *nn = KIND_NUM[kind], *dn = KIND_DEN[kind], *dg = KIND_DG[kind];
@@ -99,8 +100,9 @@ static int build_filter(ModelInstance *comp, int kind, int j, int k, Filter *f) 
 
     for (c = 0; c < DIM_NC1; c++) {
         if (!isfinite(b[c])) {
-            log_error(comp, "Supervisor: FFC of %s %d, slot %d: %s[%d,%d,%d] = %g is not finite",
-                      dg, K, J, nn, J, K, c + 1, b[c]);
+            log_error(comp,
+                      "Supervisor: FFC of %s %d, slot %d: %s[%d,%d,%d] = %g is not finite%s", dg,
+                      K, J, nn, J, K, c + 1, b[c], ctx);
             return 0;
         }
         if (b[c] != 0.0) m = c;
@@ -109,8 +111,9 @@ static int build_filter(ModelInstance *comp, int kind, int j, int k, Filter *f) 
     for (c = 1; c <= DIM_NC; c++) {
         p[c] = a[c - 1];
         if (!isfinite(p[c])) {
-            log_error(comp, "Supervisor: FFC of %s %d, slot %d: %s[%d,%d,%d] = %g is not finite",
-                      dg, K, J, dn, J, K, c, p[c]);
+            log_error(comp,
+                      "Supervisor: FFC of %s %d, slot %d: %s[%d,%d,%d] = %g is not finite%s", dg,
+                      K, J, dn, J, K, c, p[c], ctx);
             return 0;
         }
         if (p[c] != 0.0) n = c;
@@ -118,8 +121,8 @@ static int build_filter(ModelInstance *comp, int kind, int j, int k, Filter *f) 
     if (m > n) {
         log_error(comp,
                   "Supervisor: FFC of %s %d, slot %d is improper: %s[%d,%d,%d] = %g (coefficient "
-                  "of s^%d) is nonzero but the denominator has degree %d",
-                  dg, K, J, nn, J, K, m + 1, b[m], m, n);
+                  "of s^%d) is nonzero but the denominator has degree %d%s",
+                  dg, K, J, nn, J, K, m + 1, b[m], m, n, ctx);
         return 0;
     }
     /* Hurwitz: all coefficients positive (necessary), then the Routh array */
@@ -128,16 +131,16 @@ static int build_filter(ModelInstance *comp, int kind, int j, int k, Filter *f) 
             log_error(comp,
                       "Supervisor: FFC of %s %d, slot %d is not stable (denominator not Hurwitz): "
                       "%s[%d,%d,%d] = %g (coefficient of s^%d) must be > 0 (the s^0 "
-                      "coefficient is 1)",
-                      dg, K, J, dn, J, K, c, p[c], c);
+                      "coefficient is 1)%s",
+                      dg, K, J, dn, J, K, c, p[c], c, ctx);
             return 0;
         }
     }
     if (!hurwitz(p, n, &row, &bad)) {
         log_error(comp,
                   "Supervisor: FFC of %s %d, slot %d is not stable (denominator %s[%d,%d,1..%d] "
-                  "not Hurwitz): the Routh array's first column is %g in the row of s^%d",
-                  dg, K, J, dn, J, K, n, bad, n - row);
+                  "not Hurwitz): the Routh array's first column is %g in the row of s^%d%s",
+                  dg, K, J, dn, J, K, n, bad, n - row, ctx);
         return 0;
     }
     /* controllable canonical form of N(s)/D(s), monic denominator */
@@ -151,14 +154,16 @@ static int build_filter(ModelInstance *comp, int kind, int j, int k, Filter *f) 
         if (!isfinite(f->a[c]) || !isfinite(f->c[c])) {
             log_error(comp,
                       "Supervisor: FFC of %s %d, slot %d: the leading denominator coefficient "
-                      "%s[%d,%d,%d] = %g is so small that the normalized filter is not finite",
-                      dg, K, J, dn, J, K, n, an);
+                      "%s[%d,%d,%d] = %g is so small that the normalized filter is not finite%s",
+                      dg, K, J, dn, J, K, n, an, ctx);
             return 0;
         }
     }
     if (!isfinite(f->d)) {
-        log_error(comp, "Supervisor: FFC of %s %d, slot %d: feedthrough %s[%d,%d,%d] / %s[%d,%d,%d] "
-                        "is not finite", dg, K, J, nn, J, K, n + 1, dn, J, K, n);
+        log_error(comp,
+                  "Supervisor: FFC of %s %d, slot %d: feedthrough %s[%d,%d,%d] / %s[%d,%d,%d] is "
+                  "not finite%s",
+                  dg, K, J, nn, J, K, n + 1, dn, J, K, n, ctx);
         return 0;
     }
     return 1;
@@ -173,12 +178,12 @@ static double filter_output(const Filter *f, const double *x, double u) {
 }
 
 /* Build every filter of slot j into fs/fh; 1 on success. */
-static int build_slot(ModelInstance *comp, int j, Filter *fs, Filter *fh) {
+static int build_slot(ModelInstance *comp, int j, Filter *fs, Filter *fh, const char *ctx) {
     int k;
     for (k = 0; k < DIM_G; k++)
-        if (!build_filter(comp, KIND_S, j, k, &fs[k])) return 0;
+        if (!build_filter(comp, KIND_S, j, k, &fs[k], ctx)) return 0;
     for (k = 0; k < DIM_I; k++)
-        if (!build_filter(comp, KIND_H, j, k, &fh[k])) return 0;
+        if (!build_filter(comp, KIND_H, j, k, &fh[k], ctx)) return 0;
     return 1;
 }
 
@@ -243,13 +248,12 @@ fmi2Status model_validate(ModelInstance *comp) {
     for (j = 0; j < DIM_NOP; j++) {
         if (before_init) {
             /* every set is checked now; model_initialize installs them */
-            if (!build_slot(comp, j, fs, fh)) return fmi2Error;
+            if (!build_slot(comp, j, fs, fh, "")) return fmi2Error;
         } else if (op_id(comp, j) != DATA.op_seen[j]) {
-            if (!build_slot(comp, j, fs, fh)) {
-                log_error(comp, "Supervisor: the coefficient set of slot %d (op_id[%d] = %d) is "
-                                "rejected", j + 1, j + 1, op_id(comp, j));
-                return fmi2Error;
-            }
+            char ctx[96];
+            snprintf(ctx, sizeof ctx, " (commit of op_id[%d] = %d at t = %.9g rejected)", j + 1,
+                     op_id(comp, j), comp->s.time);
+            if (!build_slot(comp, j, fs, fh, ctx)) return fmi2Error;
             commit_slot(comp, j, fs, fh);
             log_event(comp, "Supervisor: slot %d committed operation %d at t = %.9g", j + 1,
                       op_id(comp, j), comp->s.time);
@@ -290,7 +294,7 @@ fmi2Status model_initialize(ModelInstance *comp) {
                 memset(states_of(comp, kind, j, k), 0, DIM_NC * sizeof(double));
                 *offset_of(comp, kind, j, k) = 0.0;
                 /* validated just before by model_validate */
-                if (!build_filter(comp, kind, j, k, filter_of(comp, kind, j, k)))
+                if (!build_filter(comp, kind, j, k, filter_of(comp, kind, j, k), ""))
                     return fmi2Error;
             }
         }
@@ -342,8 +346,9 @@ fmi2Status model_outputs(ModelInstance *comp) {
     for (g = 0; g < DIM_G; g++) {
         double ffc = 0.0;
         for (j = 0; j < DIM_NOP; j++) {
-            const double y = *offset_of(comp, KIND_S, j, g) +
-                             filter_output(&DATA.fs[j][g], states_of(comp, KIND_S, j, g), RA(nr, j));
+            const double *x = states_of(comp, KIND_S, j, g);
+            const double y =
+                *offset_of(comp, KIND_S, j, g) + filter_output(&DATA.fs[j][g], x, RA(nr, j));
             RA(ffc_slot_sg, j * DIM_G + g) = y;
             ffc += y;
         }
@@ -354,8 +359,9 @@ fmi2Status model_outputs(ModelInstance *comp) {
     for (i = 0; i < DIM_I; i++) {
         double ffc = 0.0;
         for (j = 0; j < DIM_NOP; j++) {
-            const double y = *offset_of(comp, KIND_H, j, i) +
-                             filter_output(&DATA.fh[j][i], states_of(comp, KIND_H, j, i), RA(nr, j));
+            const double *x = states_of(comp, KIND_H, j, i);
+            const double y =
+                *offset_of(comp, KIND_H, j, i) + filter_output(&DATA.fh[j][i], x, RA(nr, j));
             RA(ffc_slot_ig, j * DIM_I + i) = y;
             ffc += y;
         }
