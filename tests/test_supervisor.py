@@ -187,8 +187,8 @@ def test_simulates_cs_and_me(interface):
     t = res["time"]
     assert np.allclose(res["df"], 0.01 / 4, rtol=0, atol=1e-15)
     ref = control.forced_response(-ALPHA[0] * sfc_tf() * 0.01 / 4, t, np.ones_like(t)).outputs
-    tol = 1e-6 if interface == "CoSimulation" else 1e-5  # ME: CVode at rtol 1e-10
-    assert rel_err(res["sfc_sg[1]"], ref) < tol
+    # measured: CS 1.9e-13, ME (CVode, rtol 1e-10) 6.0e-8
+    assert rel_err(res["sfc_sg[1]"], ref) < REL_TOL
 
 
 def test_libcosim_loads_and_steps_it(md):
