@@ -865,3 +865,82 @@ def test_fmu_state_restores_committed_sets_and_offsets(unzip):
     assert np.max(np.abs(y_new - y_plain)) > 1e-3
     assert d.raw["fmi2FreeFMUstate"](d.c, ctypes.byref(state)) == OK
     d.free()
+
+
+def build_variant(tmp_path: Path, dims: dict[str, int]) -> Path:
+    """Build the Supervisor with other structural sizes from the repository's sources.
+
+    The only size-specific line of model.toml is gamma's Table II start list (I = 4); it is
+    replaced by the uniform 1/I here."""
+    import subprocess
+    import sys
+    import zipfile
+
+    from fmpy import platform
+
+    root = Path(__file__).resolve().parents[1] / "fmus"
+    src = tmp_path / "Supervisor"
+    src.mkdir()
+    toml = (root / "Supervisor" / "model.toml").read_text()
+    assert toml.count("start = [0.30, 0.30, 0.20, 0.20]") == 1
+    toml = toml.replace("start = [0.30, 0.30, 0.20, 0.20]", f"start = {1.0 / dims['I']!r}")
+    (src / "model.toml").write_text(toml)
+    for f in ("model.c", "model.h"):
+        (src / f).write_text((root / "Supervisor" / f).read_text())
+    gen = tmp_path / "gen"
+    args = [f"--dim={k}={v}" for k, v in dims.items()]
+    subprocess.run(
+        [sys.executable, str(root / "codegen.py"), str(src / "model.toml"), str(gen), *args],
+        check=True,
+    )
+    so = tmp_path / "Supervisor.so"
+    common = root / "common"
+    subprocess.run(
+        ["gcc", "-shared", "-fPIC", "-fvisibility=hidden", "-O2", "-std=c99", "-Wall", "-Wextra",
+         "-Wpedantic", "-Werror", f"-I{gen}", f"-I{src}", f"-I{common}", f"-I{common / 'fmi2'}",
+         str(common / "runtime.c"), str(src / "model.c"), "-o", str(so), "-lm"],
+        check=True,
+    )  # fmt: skip
+    fmu = tmp_path / "Supervisor.fmu"
+    with zipfile.ZipFile(fmu, "w") as zf:
+        zf.write(gen / "modelDescription.xml", "modelDescription.xml")
+        zf.write(so, f"binaries/{platform}/Supervisor.so")
+    return fmu
+
+
+def test_structural_sizes_are_not_hard_wired(tmp_path):
+    """G = 2, I = 3, NOP = 3, NC = 4: the same sources, checked against python-control."""
+    dims = {"G": 2, "I": 3, "NOP": 3, "NC": 4, "NC1": 5}
+    fmu = build_variant(tmp_path, dims)
+    md_v = read_model_description(str(fmu))
+    names = {v.name for v in md_v.modelVariables}
+    assert {"omega[2]", "dFR_ig[3]", "nr[3]", "S_num[3,2,5]", "H_den[3,3,4]"} <= names
+    assert not {"omega[3]", "dFR_ig[4]", "nr[4]", "S_num[1,1,6]", "H_den[1,1,5]"} & names
+    h_filter = (0.3 * s + 1) / ((0.1 * s + 1) * (0.05 * s + 1))
+    start = {"sampled": False, "alpha[1]": 0.2, "alpha[2]": 0.2}
+    start.update({f"beta[{i}]": 0.2 for i in (1, 2, 3)})
+    start.update(sup.ffc_parameters(h_filter, "ig", 3, 3, nc=4))
+    d = Driver(fmu, "CS")
+    assert d.init(start) == OK, d.last_error()
+    assert d.set("omega[2]", 0.995) == OK and d.set("nr[3]", 1.0) == OK
+    h, n = 1e-3, 1000
+    out = []
+    for k in range(n):
+        out.append(get_reals(d, ["sfc_sg[1]", "ffc_ig[3]", "sfc_ig[2]"]))
+        assert d.step(k * h, h) == OK
+    out.append(get_reals(d, ["sfc_sg[1]", "ffc_ig[3]", "sfc_ig[2]"]))
+    d.free()
+    out = np.array(out)
+    t = np.arange(n + 1) * h
+    df = -0.005 / 2  # equal weights M S_rated for the two SGs
+    one = np.ones_like(t)
+    ref_sg = control.forced_response(-0.2 * sfc_tf() * df, t, one).outputs
+    ref_ig = control.forced_response(
+        -(0.2 + s * T_L * (1 / 3) / (s * T_H + 1)) * sfc_tf() * df, t, one
+    ).outputs
+    assert rel_err(out[:, 0], ref_sg) < REL_TOL
+    assert rel_err(out[:, 1], step_ref(h_filter, t, 0.0)) < REL_TOL
+    assert rel_err(out[:, 2], ref_ig) < REL_TOL
+    # a 5th-order filter does not fit NC = 4
+    with pytest.raises(ValueError, match="order 5"):
+        sup.ffc_parameters(control.tf([1.0], np.poly(-np.arange(1.0, 6.0))), "sg", 1, 1, nc=4)
