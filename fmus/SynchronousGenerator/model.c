@@ -103,7 +103,8 @@ fmi2Status model_initialize(ModelInstance *comp) {
     R(Eppq) = vq + R(Rs) * iq + R(Xppd) * id;
     R(Epq) = R(Eppq) + (R(Xpd) - R(Xppd)) * id;
     R(E_fd) = R(Epq) + (R(Xd) - R(Xpd)) * id;
-    R(V_ref) = R(V0) + R(E_fd) / R(Ka);
+    R(x_tgr) = R(E_fd) / R(Ka);
+    R(V_ref) = R(V0) + R(x_tgr);
     /* air-gap power = terminal power + stator loss */
     R(T_e) = (vd + R(Rs) * id) * id + (vq + R(Rs) * iq) * iq;
     /* the governor reference absorbs the initial dFR so any initial input is an equilibrium */
@@ -138,7 +139,12 @@ fmi2Status model_derivatives(ModelInstance *comp) {
     R(der_Eppq) = (R(Epq) - R(Eppq) - (R(Xpd) - R(Xppd)) * id) / R(Tppdo);
     R(der_Eppd) = (R(Epd) - R(Eppd) + (R(Xpq) - R(Xppq)) * iq) / R(Tppqo);
     R(der_psi_dc) = ((R(Xppq) - R(Xppd)) * iq - R(psi_dc)) / R(T_dc);
-    R(der_E_fd) = (R(Ka) * (R(V_ref) - sqrt(vd * vd + vq * vq)) - R(E_fd)) / R(Ta);
+    /* AVR: transient gain reduction (sT_C + 1)/(sT_B + 1), then K_a/(sT_a + 1) */
+    {
+        const double err = R(V_ref) - sqrt(vd * vd + vq * vq);
+        R(der_x_tgr) = (err - R(x_tgr)) / R(T_B);
+        R(der_E_fd) = (R(Ka) * (R(x_tgr) + R(T_C) * R(der_x_tgr)) - R(E_fd)) / R(Ta);
+    }
 
     /* governor input: reference + dFR (system -> machine base) - droop on speed */
     u = R(P_ref) + R(dFR) * R(S_base) / R(S_rated) - (R(w) - 1.0) / R(m);

@@ -1,0 +1,349 @@
+"""The test microgrid as a co-simulation: 4 SGs, 4 IGs, the Network and the Supervisor.
+
+:func:`build` turns a :class:`~orchestrator.scenario.Scenario` into the master's components,
+connections and events:
+
+* the network data (``orchestrator/data``) and an islanded pandapower power flow of the
+  start topology (generation shared in proportion to rating) give every DG its P0, Q0, V0,
+  theta0, so every unit starts in equilibrium;
+* the Norton admittances G_N, B_N that the Network folds into its admittance matrix are read
+  from the DG FMUs themselves (calculatedParameters), not retyped;
+* switch operations become Boolean events on the Network at their exact times;
+* in case 1, each operation's FFC coefficient sets and its NR-initiating signal are
+  delivered to the Supervisor through the scenario's communication link (delay, jitter,
+  loss), following the Supervisor's slot protocol (``fmus/Supervisor/README.md``).
+
+:func:`run` runs it with the master and writes results.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from orchestrator import fmus, network
+from orchestrator.delays import LinkModel
+from orchestrator.master import Component, Connection, Event, Master, Result, Signal
+from orchestrator.scenario import Scenario, ScenarioError
+
+__all__ = ["System", "build", "run", "CASE_PARAMETERS", "DEFAULT_RECORD", "start_topology"]
+
+#: Table IV: parameters that differ from Table II, per case and FMU kind
+CASE_PARAMETERS = {
+    1: {},
+    2: {},
+    3: {"Supervisor": {"P_f": 3.0, "I_f": 6.0}},
+    4: {"SynchronousGenerator": {"m": 0.30}, "InverterGenerator": {"n": 0.05, "K": 15.0}},
+}
+
+
+@dataclass
+class System:
+    """Everything the master needs for one run, plus what built it."""
+
+    components: list[Component]
+    connections: list[Connection]
+    events: list[Event]
+    signals: list[Signal]
+    record: list[tuple[str, str]]
+    model: network.NetworkModel
+    power_flow: network.PowerFlowResult
+    switch_states: tuple[bool, ...]
+    sg: list[str] = field(default_factory=list)
+    ig: list[str] = field(default_factory=list)
+
+
+def operating_point(
+    model: network.NetworkModel, states: tuple[bool, ...], v_ref: float = 1.0, tol: float = 1e-7
+) -> network.PowerFlowResult:
+    """Power flow with active AND reactive generation shared in proportion to rating.
+
+    The first DG holds ``|V| = v_ref`` and the angle reference; every other DG holds the
+    |V| that makes its reactive output its rating's share of the total (a chord iteration
+    on the voltage set points with a finite-difference dQ/d|V|), and its active output its
+    rating's share.  Pandapower solves each power flow.  The DGs' AVRs then hold these
+    voltages, as the paper's local voltage control does.
+
+    The shares are met to ``tol`` (pu on S_base; pandapower's own solution noise in Q is
+    about 1e-8 pu here); the returned flow is one consistent power-flow solution, so the
+    units start in exact equilibrium whatever the sharing residual.
+    """
+    dgs = model.dgs
+    share = np.array([d.s_rated_mva for d in dgs])
+    share = share / share.sum()
+    pf = network.run_power_flow(model, states, v_set=v_ref)  # P shared, all |V| = v_ref
+    idx = model.node_index()
+    v = np.array([abs(pf.v[idx[d.node]]) for d in dgs])
+
+    def solve(vset, p_total):
+        points = {d.name: (share[k] * p_total, vset[k]) for k, d in enumerate(dgs)}
+        return network.run_power_flow(model, states, points)
+
+    def q_error(res):
+        return res.q_dg[1:] - share[1:] * res.q_dg.sum()
+
+    res = solve(v, pf.p_dg.sum())
+    # dQ/d|V| of the non-reference DGs, once (chord method)
+    jac = np.zeros((len(dgs) - 1, len(dgs) - 1))
+    e0 = q_error(res)
+    for k in range(1, len(dgs)):
+        dv = v.copy()
+        dv[k] += 1e-4
+        jac[:, k - 1] = (q_error(solve(dv, res.p_dg.sum())) - e0) / 1e-4
+    e = q_error(res)
+    for _ in range(30):
+        if np.max(np.abs(e)) < tol and abs(res.p_dg[0] - share[0] * res.p_dg.sum()) < tol:
+            return res
+        step = -np.linalg.solve(jac, e)
+        v[1:] += step
+        res = solve(v, res.p_dg.sum())
+        e_new = q_error(res)
+        # Broyden's update keeps the Jacobian current at no extra power flows
+        jac += np.outer(e_new - e - jac @ step, step) / (step @ step)
+        e = e_new
+    raise RuntimeError(
+        f"reactive power sharing did not converge: largest error {np.max(np.abs(q_error(res)))}"
+    )
+
+
+def start_topology(model: network.NetworkModel, ops: tuple[str, ...]) -> tuple[bool, ...]:
+    """Switch states after the faults with the named switches toggled in order."""
+    names = [s.name for s in model.switches]
+    state = list(model.initial_switch_states())
+    for name in ops:
+        if name not in names:
+            raise ScenarioError(f"start_topology: unknown switch {name!r} (known: {names})")
+        k = names.index(name)
+        state[k] = not state[k]
+    return tuple(state)
+
+
+@cache
+def _norton(kind: str, s_rated: float) -> tuple[float, float]:
+    """G_N, B_N of a DG FMU with rating ``s_rated``, read from the FMU after initialization."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    path = str(fmus.fmu_path(kind))
+    md = read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=extract(path),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="norton",
+    )
+    fmu.instantiate()
+    try:
+        fmu.setReal([vr["S_rated"]], [s_rated])
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        g, b = fmu.getReal([vr["G_N"], vr["B_N"]])
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+    return float(g), float(b)
+
+
+def _indexed(name: str, k: int) -> str:
+    return f"{name}[{k}]"
+
+
+#: what a run records unless the scenario says otherwise
+def DEFAULT_RECORD(model: network.NetworkModel, sg: list[str], ig: list[str]):  # noqa: N802
+    rec = [("sup", "f_coi"), ("sup", "df")]
+    rec += [("net", v) for v in ("P_load", "Q_load", "P_loss")]
+    rec += [("net", _indexed("Vmag", i + 1)) for i in range(len(model.nodes))]
+    for g, name in enumerate(sg, start=1):
+        rec += [(name, "omega"), (name, "P_m"), (name, "P_e"), (name, "Q_e")]
+        rec += [("sup", _indexed("sfc_sg", g)), ("sup", _indexed("ffc_sg", g))]
+    for i, name in enumerate(ig, start=1):
+        rec += [(name, "P_IG"), (name, "Q_IG"), (name, "f_meas")]
+        rec += [("sup", _indexed("sfc_ig", i)), ("sup", _indexed("ffc_ig", i))]
+    return rec
+
+
+def build(scn: Scenario, ffc_sets=None) -> System:
+    """Assemble the microgrid co-simulation of a scenario.
+
+    Parameters
+    ----------
+    scn : Scenario
+    ffc_sets : callable, optional
+        ``ffc_sets(system, k, op) -> (sg_filters, ig_filters)``: the FFC transfer functions
+        S_g(s), H_i(s) of operation ``k`` (python-control systems), used in case 1.  By
+        default :func:`orchestrator.analysis.ffc.design_for_scenario` designs them.
+
+    Returns
+    -------
+    System
+    """
+    model = network.build_test_microgrid()
+    states = start_topology(model, scn.start_topology)
+    pf = operating_point(model, states)
+    idx = model.node_index()
+    case = CASE_PARAMETERS[scn.case]
+    comps: list[Component] = []
+    conns: list[Connection] = []
+    sg: list[str] = []
+    ig: list[str] = []
+    g_n, b_n = [], []
+    for k, dg in enumerate(model.dgs):
+        kind = "SynchronousGenerator" if dg.kind == "synchronous" else "InverterGenerator"
+        name = f"sg{len(sg) + 1}" if kind == "SynchronousGenerator" else f"ig{len(ig) + 1}"
+        (sg if kind == "SynchronousGenerator" else ig).append(name)
+        v = pf.v[idx[dg.node]]
+        if v == 0:
+            raise ScenarioError(
+                f"{dg.name} at node {dg.node} is de-energized in the start topology"
+            )
+        start = {
+            "S_rated": dg.s_rated_mva,
+            "S_base": model.s_base_mva,
+            "P0": float(pf.p_dg[k]),
+            "Q0": float(pf.q_dg[k]),
+            "V0": float(abs(v)),
+            "theta0": float(np.angle(v)),
+            "V_re": float(v.real),
+            "V_im": float(v.imag),
+            **case.get(kind, {}),
+        }
+        comps.append(Component(name, fmus.fmu_path(kind), start))
+        g, b = _norton(kind, dg.s_rated_mva)
+        g_n.append(g)
+        b_n.append(b)
+        for part in ("re", "im"):
+            conns.append(Connection(name, f"I_{part}", "net", _indexed(f"I_{part}", k + 1)))
+            conns.append(Connection("net", _indexed(f"V_{part}", k + 1), name, f"V_{part}"))
+    i_n = network.norton_currents(model, pf, g_n, b_n)
+    net_start = {}
+    for k in range(len(model.dgs)):
+        net_start[_indexed("G_N", k + 1)] = g_n[k]
+        net_start[_indexed("B_N", k + 1)] = b_n[k]
+        net_start[_indexed("I_re", k + 1)] = float(i_n[k].real)
+        net_start[_indexed("I_im", k + 1)] = float(i_n[k].imag)
+    for s, closed in enumerate(states):
+        net_start[_indexed("sw", s + 1)] = bool(closed)
+    comps.append(Component("net", fmus.fmu_path("Network"), net_start))
+
+    sup_start: dict = dict(case.get("Supervisor", {}))
+    for g, name in enumerate(sg, start=1):
+        dg = [d for d in model.dgs if d.kind == "synchronous"][g - 1]
+        sup_start[_indexed("S_rated", g)] = dg.s_rated_mva
+        conns.append(Connection(name, "omega", "sup", _indexed("omega", g)))
+        conns.append(Connection("sup", _indexed("dFR_sg", g), name, "dFR"))
+    for i, name in enumerate(ig, start=1):
+        conns.append(Connection("sup", _indexed("dFR_ig", i), name, "dFR"))
+    comps.append(Component("sup", fmus.fmu_path("Supervisor"), sup_start))
+
+    # switch operations: exact-time Boolean events on the Network
+    names = [s.name for s in model.switches]
+    events: list[Event] = []
+    state = list(states)
+    for k, op in enumerate(scn.operations):
+        if op.switch not in names:
+            raise ScenarioError(f"operation[{k}].switch = {op.switch!r} is not a switch ({names})")
+        j = names.index(op.switch)
+        want = op.action == "close"
+        if state[j] == want:
+            raise ScenarioError(
+                f"operation[{k}]: {op.switch} is already {'closed' if want else 'open'} at "
+                f"t = {op.time}: the operation does not change the topology"
+            )
+        state[j] = want
+        events.append(Event(op.time, "net", _indexed("sw", j + 1), want))
+
+    signals = _disturbance_signals(scn, model)
+    system = System(comps, conns, events, signals, [], model, pf, states, sg, ig)
+    if scn.case == 1:
+        if ffc_sets is None:
+            from orchestrator.analysis.ffc import design_for_scenario
+
+            ffc_sets = design_for_scenario(scn)
+        system.events += _ffc_deliveries(scn, system, ffc_sets)
+    system.events.sort()
+    if scn.record:
+        system.record = [tuple(r.split(".", 1)) for r in scn.record]
+    else:
+        system.record = DEFAULT_RECORD(model, sg, ig)
+    return system
+
+
+def _ffc_deliveries(scn: Scenario, system: System, ffc_sets) -> list[Event]:
+    """Events that deliver each FFC operation over the scenario's link (slot protocol)."""
+    from orchestrator import supervisor as sup
+
+    link = scn.communication
+    model = LinkModel(
+        delay=link.delay, jitter=link.jitter, loss=link.loss, seed=link.seed, quantum=scn.step
+    )
+    n_op = sup.sizes()["NOP"]
+    events: list[Event] = []
+    op_no = 0
+    for k, op in enumerate(scn.operations):
+        if not op.ffc:
+            continue
+        sg_f, ig_f = ffc_sets(system, k, op)
+        op_no += 1
+        slot = (op_no - 1) % n_op + 1
+        arrival = model.arrival(op.time)
+        if arrival is None:  # the delivery was lost: this operation has no FFC
+            continue
+        arrival = min(arrival, scn.stop_time)
+        for _kind, values in sup.delivery_steps(slot, op_no, sg_f, ig_f):
+            events.append(Event(arrival, "sup", values, None))
+        events.append(Event(arrival, "sup", f"nr[{slot}]", 1.0))
+    return events
+
+
+def _disturbance_signals(scn: Scenario, model: network.NetworkModel) -> list[Signal]:
+    d = scn.disturbance
+    out = []
+    if d.regd_scale > 0:
+        from orchestrator.data_signals import regd
+
+        t_data, v_data = regd()
+
+        def load_scale(t, t_data=t_data, v_data=v_data):
+            return 1.0 + d.regd_scale * float(
+                np.interp(d.regd_offset_s + d.time_compression * t, t_data, v_data)
+            )
+
+        out.append(Signal("net", "load_scale", load_scale))
+    if d.pv_scale > 0:
+        from orchestrator.data_signals import pv
+
+        t_data, v_data = pv()
+        v_norm = v_data / v_data.max()
+        for k in range(len(model.pv)):
+
+            def p_pv(t, t_data=t_data, v_norm=v_norm):
+                return d.pv_scale * float(
+                    np.interp(d.pv_offset_s + d.time_compression * t, t_data, v_norm)
+                )
+
+            out.append(Signal("net", _indexed("P_pv", k + 1), p_pv))
+    return out
+
+
+def make_master(system: System, scn: Scenario, progress: bool = False) -> Master:
+    """The master for a built system."""
+    return Master(
+        system.components,
+        system.connections,
+        step=scn.step,
+        ordering=scn.ordering,
+        record=system.record,
+        decimation=scn.decimation,
+        signals=system.signals,
+        progress=progress,
+    )
+
+
+def run(scn: Scenario, out: Path | None = None, progress: bool = False, ffc_sets=None) -> Result:
+    """Build and run one scenario; ``out`` receives results.parquet (and error.json)."""
+    system = build(scn, ffc_sets)
+    return make_master(system, scn, progress).run(scn.stop_time, system.events, out=out)
