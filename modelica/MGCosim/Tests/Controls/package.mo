@@ -1,0 +1,3 @@
+within MGCosim.Tests;
+package Controls "Harnesses of MGCosim.Controls"
+end Controls;

@@ -1,0 +1,3 @@
+within MGCosim.Tests;
+package Network "Harnesses of MGCosim.Network"
+end Network;
