@@ -61,7 +61,7 @@ static Filter *filter_of(ModelInstance *comp, int kind, int j, int k) {
     return kind == KIND_S ? &DATA.fs[j][k] : &DATA.fh[j][k];
 }
 
-static int op_id(ModelInstance *comp, int j) { return comp->s.i[II_op_id + j]; }
+static int op_id(ModelInstance *comp, int j) { return IA(op_id, j); }
 
 /* Routh-Hurwitz test of p(s) = sum_{k=0}^{n} p[k] s^k with p[n] > 0.  Returns 1 if every
  * root has a negative real part; else 0 with the failing row (row r belongs to s^(n-r))
@@ -202,6 +202,7 @@ static void commit_slot(ModelInstance *comp, int j, const Filter *fs, const Filt
         }
     }
     DATA.op_seen[j] = op_id(comp, j);
+    comp->s.states_changed = 1; /* ME importers re-read the zeroed states */
 }
 
 fmi2Status model_instantiate(ModelInstance *comp) {

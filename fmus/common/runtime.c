@@ -738,7 +738,8 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
     info->newDiscreteStatesNeeded = fmi2False;
     info->terminateSimulation = fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;
-    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = comp->s.states_changed ? fmi2True : fmi2False;
+    comp->s.states_changed = 0;
     info->nextEventTimeDefined = comp->s.next_event_defined ? fmi2True : fmi2False;
     info->nextEventTime = comp->s.next_event_time;
     return fmi2OK;

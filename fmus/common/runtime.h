@@ -24,6 +24,7 @@ typedef struct {
     double next_event_time; /* valid when next_event_defined */
     int next_event_defined;
     int initialized; /* states hold an initialized value */
+    int states_changed; /* the model changed continuous states at an event (ME must re-read) */
     ModelData d;     /* the model's own flat (pointer-free) data */
 } ModelState;
 
@@ -59,6 +60,7 @@ typedef struct ModelInstance {
 #define B(name) (comp->s.b[IB_##name])
 #define BA(name, k) (comp->s.b[IB_##name + (k)])
 #define I(name) (comp->s.i[II_##name])
+#define IA(name, k) (comp->s.i[II_##name + (k)])
 #define DATA (comp->s.d)
 
 /* ---- the contract every model implements (model.c) ---- */
