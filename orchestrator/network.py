@@ -1101,7 +1101,10 @@ def to_pandapower(
     pandapowerNet
         Buses in ``model.nodes`` order, lines in ``model.branches`` order, loads in node
         order, generators in ``model.dgs`` order, static generators in ``model.pv`` order;
-        two line switches per model switch (one at each end of its branch).
+        two line switches per model switch (one at each end of its branch).  Each PV site's
+        static generator sits on an extra bus (after the nodes) joined to its node by an extra
+        1 micro-ohm line (after the branches): pandapower applies a bus's ZIP shares to its net
+        load (loads minus static generators), which would make the PV voltage dependent.
     """
     import pandapower as pp
 
@@ -1174,8 +1177,25 @@ def to_pandapower(
                 name=d.name,
             )
     p_pv = np.zeros(len(model.pv)) if p_pv is None else np.asarray(p_pv, dtype=float)
-    for site, p in zip(model.pv, p_pv, strict=False):
-        pp.create_sgen(net, bus[site.node], p_mw=p * model.s_base_mva, q_mvar=0.0, name=site.name)
+    # pandapower applies a bus's ZIP shares to its net load (loads minus static generators),
+    # so each PV site gets its own bus, joined to its node by a 1 micro-ohm link
+    for k, (site, p) in enumerate(zip(model.pv, p_pv, strict=True)):
+        aux = pp.create_bus(
+            net, vn_kv=model.v_base_kv, name=f"{site.name}@{site.node}", index=len(model.nodes) + k
+        )
+        pp.create_line_from_parameters(
+            net,
+            bus[site.node],
+            aux,
+            length_km=1.0,
+            r_ohm_per_km=1e-6,
+            x_ohm_per_km=1e-6,
+            c_nf_per_km=0.0,
+            max_i_ka=1.0,
+            name=f"{site.name}-link",
+            index=len(model.branches) + k,
+        )
+        pp.create_sgen(net, aux, p_mw=p * model.s_base_mva, q_mvar=0.0, name=site.name)
     return net
 
 
@@ -1207,7 +1227,7 @@ def run_power_flow(
     v_set: float = 1.0,
     load_scale: float = 1.0,
     p_pv: Sequence[float] | None = None,
-    tolerance_mva: float = 1e-11,
+    tolerance_mva: float = 1e-9,
 ) -> PowerFlowResult:
     """Run the islanded power flow with pandapower (generation shared by rating by default).
 
@@ -1238,8 +1258,9 @@ def run_power_flow(
         except pp.LoadflowNotConverged as exc:
             raise RuntimeError(f"pandapower did not converge: {exc}") from exc
     sb = model.s_base_mva
-    vm = net.res_bus.vm_pu.to_numpy(dtype=float)
-    va = np.deg2rad(net.res_bus.va_degree.to_numpy(dtype=float))
+    n = len(model.nodes)
+    vm = net.res_bus.vm_pu.to_numpy(dtype=float)[:n]
+    va = np.deg2rad(net.res_bus.va_degree.to_numpy(dtype=float))[:n]
     energized = np.isfinite(vm)
     v = np.where(energized, np.nan_to_num(vm) * np.exp(1j * np.nan_to_num(va)), 0j)
     return PowerFlowResult(
@@ -1249,7 +1270,8 @@ def run_power_flow(
         q_dg=np.nan_to_num(net.res_gen.q_mvar.to_numpy(dtype=float)) / sb,
         p_load=float(np.nansum(net.res_load.p_mw.to_numpy(dtype=float))) / sb,
         q_load=float(np.nansum(net.res_load.q_mvar.to_numpy(dtype=float))) / sb,
-        p_loss=float(np.nansum(net.res_line.pl_mw.to_numpy(dtype=float))) / sb,
+        p_loss=float(np.nansum(net.res_line.pl_mw.to_numpy(dtype=float)[: len(model.branches)]))
+        / sb,
         p_pv=float(np.nansum(net.res_sgen.p_mw.to_numpy(dtype=float))) / sb
         if len(model.pv)
         else 0.0,

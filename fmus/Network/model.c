@@ -413,7 +413,7 @@ static void lu_solve(const Net *net, const double *F, double *dx) {
 
 /* Initial guess: the last solution where there is one, else the voltage of the node that
  * energized it (BFS parent), else (a DG node) the Norton source's open-circuit voltage. */
-static void initial_guess(ModelInstance *comp, int n_live) {
+static void initial_guess(ModelInstance *comp, int n_live, int use_last) {
     Net *net = NET;
     const NetData *d = &net->d;
     int q, k;
@@ -422,7 +422,7 @@ static void initial_guess(ModelInstance *comp, int n_live) {
         const int i = net->queue[q];
         double vr = 0.0, vi = 0.0;
         int a, have = 0;
-        if (DATA.have_solution && (DATA.v_re[i] != 0.0 || DATA.v_im[i] != 0.0)) {
+        if (use_last && DATA.have_solution && (DATA.v_re[i] != 0.0 || DATA.v_im[i] != 0.0)) {
             vr = DATA.v_re[i];
             vi = DATA.v_im[i];
             have = 1;
@@ -489,13 +489,78 @@ static void make_key(ModelInstance *comp, double *key, int *key_int) {
     key_int[DIM_N_SW] = I(max_iter);
 }
 
+/* Newton/chord iteration from net->x.  Returns 0 when converged, 1 when the budget of linear
+ * solves is used up, 2 when no step reduces the mismatch, 3 when the Jacobian is singular
+ * (node in *bad). */
+static int newton(ModelInstance *comp, int budget, int *iter, int *nfac, double *fmax_out,
+                  int *imax_out, int *bad) {
+    Net *net = NET;
+    const int m = net->m;
+    const double tol = R(tol);
+    int k, used = 0, fresh = 0, imax;
+    double s2, fmax;
+    s2 = residual(comp, net->x, net->F, &fmax, &imax);
+    *fmax_out = fmax;
+    *imax_out = imax;
+    while (!(fmax <= tol)) {
+        double s2t, fmaxt;
+        int imaxt;
+        if (used >= budget) return 1;
+        if (!net->j_valid) {
+            if (factor(comp, net->x, bad) != 0) return 3;
+            net->j_valid = 1;
+            fresh = 1;
+            (*nfac)++;
+        }
+        lu_solve(net, net->F, net->dx);
+        used++;
+        (*iter)++;
+        for (k = 0; k < m; k++) net->xt[k] = net->x[k] + net->dx[k];
+        s2t = residual(comp, net->xt, net->Ft, &fmaxt, &imaxt);
+        if (fmaxt <= tol || s2t <= 0.25 * s2 || (fresh && s2t < s2)) {
+            memcpy(net->x, net->xt, (size_t)m * sizeof(double));
+            memcpy(net->F, net->Ft, (size_t)m * sizeof(double));
+            s2 = s2t;
+            fmax = fmaxt;
+            imax = imaxt;
+            fresh = 0;
+        } else if (!fresh) { /* the reused Jacobian is too far off: a new one at x */
+            net->j_valid = 0;
+        } else { /* a fresh Newton step that does not reduce the mismatch: backtrack */
+            double alpha = 0.5;
+            int ls, ok = 0;
+            for (ls = 0; ls < 30 && !ok; ls++, alpha *= 0.5) {
+                for (k = 0; k < m; k++) net->xt[k] = net->x[k] + alpha * net->dx[k];
+                s2t = residual(comp, net->xt, net->Ft, &fmaxt, &imaxt);
+                ok = s2t < (1.0 - 1e-4 * alpha) * s2;
+            }
+            if (!ok) return 2;
+            memcpy(net->x, net->xt, (size_t)m * sizeof(double));
+            memcpy(net->F, net->Ft, (size_t)m * sizeof(double));
+            s2 = s2t;
+            fmax = fmaxt;
+            imax = imaxt;
+            net->j_valid = 0;
+        }
+        *fmax_out = fmax;
+        *imax_out = imax;
+    }
+    *fmax_out = fmax;
+    *imax_out = imax;
+    return 0;
+}
+
+/* Solve from up to three start points: the warm start (last solution, neighbours), zero
+ * voltage (the first step is the solution with every load at its constant impedance: exact
+ * when all voltages end up below V_lo, the case where the ZIP loads' current hump above V_lo
+ * can trap Newton on the other side), and the sources' open-circuit voltages. */
 static fmi2Status solve(ModelInstance *comp) {
     Net *net = NET;
     const NetData *d = &net->d;
-    const int m = net->m;
-    const double tol = R(tol);
-    int n_live, k, i, iter = 0, nfac = 0, fresh = 0, imax, bad;
-    double s2, fmax;
+    static const char *const start_name[] = {"the last solution", "zero voltage",
+                                             "the open-circuit voltages"};
+    int n_live, k, i, iter = 0, nfac = 0, imax = 0, bad = 0, attempt, st = 1;
+    double fmax = 0.0;
 
     n_live = topology(comp);
     build_y(comp);
@@ -515,72 +580,31 @@ static fmi2Status solve(ModelInstance *comp) {
         net->ppv[d->pv[k].node] += RA(P_pv, k);
         net->ap0[d->pv[k].node] -= RA(P_pv, k);
     }
-    initial_guess(comp, n_live);
-
-    s2 = residual(comp, net->x, net->F, &fmax, &imax);
-    while (!(fmax <= tol)) {
-        double s2t, fmaxt;
-        int imaxt;
-        if (iter >= I(max_iter)) {
+    for (attempt = 0; attempt < 3 && st != 0; attempt++) {
+        if (attempt > 0) net->j_valid = 0; /* a fresh Jacobian at the new start point */
+        if (attempt == 1) {
+            for (k = 0; k < net->m; k++) net->x[k] = 0.0;
+        } else {
+            initial_guess(comp, n_live, attempt == 0);
+        }
+        st = newton(comp, I(max_iter), &iter, &nfac, &fmax, &imax, &bad);
+        if (st == 3) {
             log_error(comp,
-                      "Network: the network solve did not converge in %d linear solves "
-                      "(largest current mismatch %g pu at node %s; tol = %g)",
-                      iter, fmax, d->node[imax].id, tol);
+                      "Network: the network matrix is singular at node %s: its energized "
+                      "island has no path to ground (Norton admittance, load or line charging)",
+                      d->node[bad].id);
             return fmi2Error;
         }
-        if (!net->j_valid) {
-            if (factor(comp, net->x, &bad) != 0) {
-                log_error(comp,
-                          "Network: the network matrix is singular at node %s: its energized "
-                          "island has no path to ground (Norton admittance, load or line "
-                          "charging)",
-                          d->node[bad].id);
-                net->j_valid = 0;
-                return fmi2Error;
-            }
-            net->j_valid = 1;
-            fresh = 1;
-            nfac++;
-        }
-        lu_solve(net, net->F, net->dx);
-        iter++;
-        for (k = 0; k < m; k++) net->xt[k] = net->x[k] + net->dx[k];
-        s2t = residual(comp, net->xt, net->Ft, &fmaxt, &imaxt);
-        if (fmaxt <= tol || s2t <= 0.25 * s2 || (fresh && s2t < s2)) {
-            memcpy(net->x, net->xt, (size_t)m * sizeof(double));
-            memcpy(net->F, net->Ft, (size_t)m * sizeof(double));
-            s2 = s2t;
-            fmax = fmaxt;
-            imax = imaxt;
-            fresh = 0;
-            continue;
-        }
-        if (!fresh) { /* the reused Jacobian is too far off: a new one at x */
-            net->j_valid = 0;
-            continue;
-        }
-        { /* a fresh Newton step that does not reduce the mismatch: backtrack */
-            double alpha = 0.5;
-            int ls, ok = 0;
-            for (ls = 0; ls < 30 && !ok; ls++, alpha *= 0.5) {
-                for (k = 0; k < m; k++) net->xt[k] = net->x[k] + alpha * net->dx[k];
-                s2t = residual(comp, net->xt, net->Ft, &fmaxt, &imaxt);
-                ok = s2t < (1.0 - 1e-4 * alpha) * s2;
-            }
-            if (!ok) {
-                log_error(comp,
-                          "Network: the network solve stalls (largest current mismatch %g pu at "
-                          "node %s; no Newton step reduces it)",
-                          fmax, d->node[imax].id);
-                return fmi2Error;
-            }
-            memcpy(net->x, net->xt, (size_t)m * sizeof(double));
-            memcpy(net->F, net->Ft, (size_t)m * sizeof(double));
-            s2 = s2t;
-            fmax = fmaxt;
-            imax = imaxt;
-            net->j_valid = 0;
-        }
+        if (st != 0)
+            log_event(comp, "Network: no solution from %s (%s); trying the next start",
+                      start_name[attempt], st == 1 ? "iteration limit" : "stalled");
+    }
+    if (st != 0) {
+        log_error(comp,
+                  "Network: the network solve did not converge from any start point in %d "
+                  "linear solves each (largest current mismatch %g pu at node %s; tol = %g)",
+                  I(max_iter), fmax, d->node[imax].id, R(tol));
+        return fmi2Error;
     }
     for (i = 0; i < net->n; i++) {
         DATA.v_re[i] = net->x[2 * i];
