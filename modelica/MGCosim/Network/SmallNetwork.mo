@@ -14,6 +14,9 @@ model SmallNetwork "Four-bus test network: SG Norton source at bus 1, IG current
   // ---- ZIP loads (paper: Z = 1.4, I = -2.0, P = 1.6)
   parameter Types.PerUnit P_L[3] = {0.08, 0.06, 0.1} "nominal active power of the loads at buses 2, 3, 4 (pu on S_base)";
   parameter Types.PerUnit Q_L[3] = {0.025, 0.02, 0.03} "nominal reactive power of the loads at buses 2, 3, 4 (pu on S_base)";
+  parameter Types.PerUnit Z = 1.4 "constant-impedance share of the ZIP loads";
+  parameter Types.PerUnit I = -2.0 "constant-current share of the ZIP loads";
+  parameter Types.PerUnit Pc = 1.6 "constant-power share of the ZIP loads (the paper's P)";
   parameter Types.PerUnit V_lo = 0.7 "low-voltage threshold of the loads (pu)";
   // ---- interface (as the Network FMU's)
   input Types.PerUnit I_re[2] "Norton current of each DG, real part (pu on S_base, into the network)";
@@ -30,9 +33,9 @@ model SmallNetwork "Four-bus test network: SG Norton source at bus 1, IG current
   MGCosim.Network.PiLine line12(R = R_12, X = X_12, B = B_12) "line from bus 1 to bus 2";
   MGCosim.Network.PiLine line23(R = R_23, X = X_23, B = B_23) "line from bus 2 to bus 3";
   MGCosim.Network.Switch sw34 "switch from bus 3 to bus 4";
-  MGCosim.Network.ZIPLoad load2(P_L = P_L[1], Q_L = Q_L[1], V_lo = V_lo) "load at bus 2";
-  MGCosim.Network.ZIPLoad load3(P_L = P_L[2], Q_L = Q_L[2], V_lo = V_lo) "load at bus 3";
-  MGCosim.Network.ZIPLoad load4(P_L = P_L[3], Q_L = Q_L[3], V_lo = V_lo) "load at bus 4";
+  MGCosim.Network.ZIPLoad load2(P_L = P_L[1], Q_L = Q_L[1], Z = Z, I = I, Pc = Pc, V_lo = V_lo) "load at bus 2";
+  MGCosim.Network.ZIPLoad load3(P_L = P_L[2], Q_L = Q_L[2], Z = Z, I = I, Pc = Pc, V_lo = V_lo) "load at bus 3";
+  MGCosim.Network.ZIPLoad load4(P_L = P_L[3], Q_L = Q_L[3], Z = Z, I = I, Pc = Pc, V_lo = V_lo) "load at bus 4";
 equation
   connect(dg1.p, line12.p);
   connect(line12.n, line23.p);
