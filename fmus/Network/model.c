@@ -13,9 +13,10 @@
  * A de-energized node (no path of conducting branches to a DG node) has V = 0.
  *
  * The equations are solved in real form (2 unknowns per node, dense) by Newton's method with
- * a chord variant: the last LU factorization of the Jacobian is reused while it halves the
- * mismatch at each step, a new one is made otherwise, with a backtracking line search when
- * a fresh Newton step does not reduce the mismatch.
+ * a chord variant: the last LU factorization of the Jacobian is reused (also across solves)
+ * while each step cuts the mismatch by 100x or more; a step that cuts it less renews the
+ * factorization at the new point, a step that does not reduce it is redone with a new one,
+ * and a fresh Newton step that does not reduce it is shortened (backtracking).
  */
 #include <math.h>
 #include <stdio.h>
@@ -517,7 +518,10 @@ static int newton(ModelInstance *comp, int budget, int *iter, int *nfac, double 
         (*iter)++;
         for (k = 0; k < m; k++) net->xt[k] = net->x[k] + net->dx[k];
         s2t = residual(comp, net->xt, net->Ft, &fmaxt, &imaxt);
-        if (fmaxt <= tol || s2t <= 0.25 * s2 || (fresh && s2t < s2)) {
+        if (fmaxt <= tol || s2t < s2) {
+            /* a reused (chord) Jacobian that cuts the mismatch by less than 100x is renewed
+             * at the new point, so that the next solves reuse a good one */
+            if (!fresh && fmaxt > tol && s2t > 1e-4 * s2) net->j_valid = 0;
             memcpy(net->x, net->xt, (size_t)m * sizeof(double));
             memcpy(net->F, net->Ft, (size_t)m * sizeof(double));
             s2 = s2t;
