@@ -216,3 +216,52 @@ def flat_run_supervisor(interface: str = "CoSimulation", stop: float = 10.0) -> 
 
 
 FLAT_RUNS["Supervisor"] = flat_run_supervisor
+
+
+# ---------------------------------------------------------------------------------------
+# Network (owned by the Network FMU's author; added as one block at the end of the file)
+
+
+def flat_run_network(interface: str = "CoSimulation", stop: float = 1.0) -> FlatResult:
+    """Flat run of the Network FMU with its default inputs (the post-fault operating point).
+
+    The inputs never change, so every output must keep its initial value.
+
+    Returns
+    -------
+    FlatResult
+        Largest change of any node voltage magnitude and of P_load over the run, and the
+        largest power-balance error sum(P_dg) + P_pv_inj - P_load - P_loss.
+    """
+    from fmpy import read_model_description
+
+    path = str(fmus.fmu_path("Network"))
+    names = [
+        v.name
+        for v in read_model_description(path).modelVariables
+        if v.causality == "output" and v.type == "Real"
+    ]
+    res = simulate_fmu(
+        path,
+        fmi_type=interface,
+        stop_time=stop,
+        step_size=1e-3,
+        output_interval=1e-2,
+        output=names,
+        solver="Euler",
+    )
+    vm = [n for n in names if n.startswith("Vmag[")]
+    gen = sum(res[n] for n in names if n.startswith("P_dg[")) + res["P_pv_inj"]
+    return FlatResult(
+        "Network",
+        interface,
+        {
+            "dVmag [pu]": max(float(np.max(np.abs(res[n] - res[n][0]))) for n in vm),
+            "dP_load [pu]": float(np.max(np.abs(res["P_load"] - res["P_load"][0]))),
+            "power balance [pu]": float(np.max(np.abs(gen - res["P_load"] - res["P_loss"]))),
+        },
+        {"dVmag [pu]": 1e-12, "dP_load [pu]": 1e-12, "power balance [pu]": 1e-9},
+    )
+
+
+FLAT_RUNS["Network"] = flat_run_network
