@@ -155,8 +155,8 @@ equation
   f_meas = f_m;
   annotation (Documentation(info = "<html><p>Twin of fmus/InverterGenerator (model.c there).
 Converter quantities on S_rated, interface on S_base (k = S_rated/S_base); the PLL frame is
-(v_d + j v_q) = V e^{-j theta}. P_ref = P_set + dFR + droop + IRE drives the reference
-model p_m = P_ref/(sT_E + 1); the outer PI (P_i, I_i) acts on p_m - p with feedforward of
+(v_d + j v_q) = V e^{-j theta}. P_ref = P_set + dFR + droop + IRE drives the
+reference model p_m = P_ref/(sT_E + 1); the outer PI (P_i, I_i) acts on p_m - p with feedforward of
 P_ref; the current control E = V + (R + j w X) i + (X/(w_b T_E))(i_ref - i) closes the loop
 as 1/(sT_E + 1) unless the bridge voltage reaches E_max.</p></html>"));
 end InverterGenerator;
