@@ -275,17 +275,22 @@ class _Table:
             raise DataError(self.file, 0, "", f"file {self.path} does not exist")
         with self.path.open(newline="", encoding="utf-8") as fh:
             try:
-                rows = list(csv.reader(fh))
+                reader = csv.reader(fh)
+                # (line number where the row starts, fields): rows are counted as file lines
+                rows, start = [], 1
+                for fields in reader:
+                    rows.append((start, fields))
+                    start = reader.line_num + 1
             except (csv.Error, UnicodeDecodeError) as exc:
                 raise DataError(self.file, 0, "", f"not a readable CSV file: {exc}") from exc
         if not rows:
             raise DataError(self.file, 1, "", "the file is empty (no header)")
-        self.header = [h.strip() for h in rows[0]]
+        self.header = [h.strip() for h in rows[0][1]]
         for col in required:
             if col not in self.header:
                 raise DataError(self.file, 1, col, "required column is missing from the header")
         self.rows: list[tuple[int, dict[str, str]]] = []
-        for lineno, row in enumerate(rows[1:], start=2):
+        for lineno, row in rows[1:]:
             if not row or all(not c.strip() for c in row):
                 continue
             if len(row) != len(self.header):
@@ -406,10 +411,12 @@ def build_feeder(
     # nodes
     t = _Table(feeder_dir / "nodes.csv", ["node", "kv_ll_base"])
     node_ids: list[str] = []
+    seen: set[str] = set()
     for row, rec in t.rows:
         nid = t.name(row, rec, "node")
-        if nid in node_ids or nid in excluded and nid in node_ids:
+        if nid in seen:
             raise t.err(row, "node", f"node {nid} is listed twice")
+        seen.add(nid)
         kv = t.number(row, rec, "kv_ll_base", positive=True)
         if nid in excluded:
             continue

@@ -136,6 +136,7 @@ CSV_CASES = [
     ("ieee37/loads.csv", 6, "node", "799", "excluded from the network"),
     ("ieee37/loads.csv", 7, "node", "701", "second load row"),
     ("ieee37/nodes.csv", 20, "kv_ll_base", "0", "must be > 0"),
+    ("ieee37/nodes.csv", 4, "node", "701", "node 701 is listed twice"),
     ("test_mg/switches.csv", 3, "state_after_faults", "ajar", "is not one of open, closed"),
     ("test_mg/switches.csv", 4, "to_node", "799", "unknown node 799"),
     ("test_mg/switches.csv", 9, "length_ft", "", "empty value"),
