@@ -104,7 +104,8 @@ def test_package_layout():
         entries = {p.stem for p in folder.glob("*.mo") if p.name != "package.mo"}
         entries |= {p.name for p in folder.iterdir() if p.is_dir()}
         assert sorted(order) == sorted(entries), folder
-        within = "within;" if folder == PKG else f"within {'.'.join(folder.relative_to(ROOT).parent.parts)};"
+        parent = ".".join(folder.relative_to(ROOT).parent.parts)
+        within = "within;" if folder == PKG else f"within {parent};"
         assert (folder / "package.mo").read_text().startswith(within), folder
     for name, path, _ in classes():
         text = path.read_text()
@@ -175,6 +176,29 @@ def test_harness_simulates(name):
     assert len(r.time) >= 101 and r.time[-1] == pytest.approx(1.0)
     for n in r.names:
         assert np.all(np.isfinite(r[n])), n
+
+
+@pytest.mark.parametrize(
+    ("name", "unit", "outputs"),
+    [
+        ("MGCosim.Tests.Generators.SynchronousGeneratorPowerStep", "sg",
+         ["P_e", "Q_e", "P_m", "omega", "I_re", "I_im", "V_t"]),
+        ("MGCosim.Tests.Generators.InverterGeneratorPowerStep", "ig",
+         ["P_IG", "Q_IG", "f_meas", "I_re", "I_im", "V_t"]),
+    ],
+)
+def test_flat_run(name, unit, outputs):
+    # the harness without its step (tunable override): started from the closed-form
+    # operating point, the twin must stay there, delivering P0 + jQ0
+    model = compiled(name).with_params(dFR_step=0.0)
+    r = model.simulate(t=(0.0, 5.0), dt=0.05, config=rumoca.SimConfig(**CONFIG))
+    for n in outputs:
+        y = np.asarray(r[f"{unit}.{n}"])
+        assert np.ptp(y) < 1e-9, (n, np.ptp(y))
+    p = {q.name: q.value for q in compiled(name).parameters}
+    p_out, q_out = ("P_e", "Q_e") if unit == "sg" else ("P_IG", "Q_IG")
+    assert r[f"{unit}.{p_out}"][0] == pytest.approx(p[f"{unit}.P0"], abs=1e-12)
+    assert r[f"{unit}.{q_out}"][0] == pytest.approx(p[f"{unit}.Q0"], abs=1e-12)
 
 
 # ---------------------------------------------------------------------------------------------

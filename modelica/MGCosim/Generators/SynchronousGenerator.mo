@@ -24,6 +24,8 @@ model SynchronousGenerator "Synchronous generator: subtransient 6th-order machin
   // ---- AVR
   parameter Types.PerUnit Ka = 200.0 "exciter/AVR gain K_a";
   parameter Types.Time Ta = 0.02 "exciter/AVR time constant T_a";
+  parameter Types.Time T_C = 1.0 "AVR transient gain reduction, lead time constant (Kundur Ex. 12.4: 1 s); T_C = T_B gives the plain first-order AVR";
+  parameter Types.Time T_B = 10.0 "AVR transient gain reduction, lag time constant (Kundur Ex. 12.4: 10 s); the transient gain is K_a T_C / T_B";
   // ---- prime mover (19) and PFC
   parameter Types.Time T1 = 0.16 "prime-mover time constant T_1 of (19)";
   parameter Types.Time T2 = 0.03 "prime-mover time constant T_2 of (19)";
@@ -65,6 +67,7 @@ public
   Types.PerUnit Eppq(start = Eppq0) "q-axis subtransient voltage e''_q";
   Types.PerUnit Eppd "d-axis subtransient voltage e''_d";
   Types.PerUnit psi_dc "dummy-coil voltage carrying (X''_q - X''_d) i_q";
+  Types.PerUnit x_tgr(start = E_fd0 / Ka) "state of the AVR transient gain reduction (sT_C + 1)/(sT_B + 1) on the voltage error";
   Types.PerUnit E_fd(start = E_fd0) "field voltage (AVR output)";
   Types.PerUnit x_g1(start = T_e0) "prime mover: first state of (sT3+1)/(s^2 T1 T2 + s T1 + 1)";
   Real x_g2(unit = "1/s") "prime mover: second state (derivative of x_g1)";
@@ -95,6 +98,7 @@ initial equation
   Epd = (Xq - Xpq) * iq0;
   Eppd = (Xq - Xppq) * iq0;
   psi_dc = (Xppq - Xppd) * iq0;
+  x_tgr = E_fd0 / Ka;
   Eppq = Eppq0;
   Epq = Epq0;
   E_fd = E_fd0;
@@ -119,7 +123,9 @@ equation
   Tppdo * der(Eppq) = Epq - Eppq - (Xpd - Xppd) * i_d;
   Tppqo * der(Eppd) = Epd - Eppd + (Xpq - Xppq) * i_q;
   T_dc * der(psi_dc) = (Xppq - Xppd) * i_q - psi_dc;
-  Ta * der(E_fd) = Ka * (V_ref - V_t) - E_fd;
+  // AVR: transient gain reduction (sT_C + 1)/(sT_B + 1), then K_a/(sT_a + 1)
+  T_B * der(x_tgr) = (V_ref - V_t) - x_tgr;
+  Ta * der(E_fd) = Ka * (x_tgr + T_C * der(x_tgr)) - E_fd;
   // prime mover (19) in cascade, ramp limit on P_m
   u = P_ref + dFR / k - (w - 1.0) / m;
   der(x_g1) = x_g2;
@@ -144,6 +150,7 @@ equation
 has the math). Machine quantities are on S_rated, interface quantities on S_base
 (k = S_rated/S_base). Rotor frame (v_d + j v_q) = V e^{-j(delta - pi/2)} (Sauer-Pai).
 The prime mover realizes t_g(s) of (19) from u = P_ref + dFR/k - (w - 1)/m to P_m with
-the ramp-rate limit r_l on dP_m/dt. The initial states are the closed-form equilibrium of
+the ramp-rate limit r_l on dP_m/dt. The AVR is K_a/(sT_a + 1) behind the transient gain
+reduction (sT_C + 1)/(sT_B + 1) (V_ref = V0 + x_tgr at the start, x_tgr = E_fd/K_a). The initial states are the closed-form equilibrium of
 the FMU for P0, Q0, V0, theta0; P_ref absorbs the initial dFR.</p></html>"));
 end SynchronousGenerator;
