@@ -255,20 +255,31 @@ def step_signal(stop, t_step, height, name, **const):
     return structured(t, **{k: np.full(4, v) for k, v in const.items()}, **{name: y})
 
 
-def test_synchronous_generator_power_step():
+@pytest.mark.parametrize(
+    ("height", "ramp_limited"),
+    [(0.005, True), (0.0002, False)],
+    ids=["ramp-limited", "linear"],
+)
+def test_synchronous_generator_power_step(height, ramp_limited):
+    # a large step rides the ramp-rate limit r_l; a small one stays linear, so t_g(s) of (19)
+    # shapes it (there a 10 % error in T_1 or T_4 of the twin moves P_m by 4-5 % of its peak)
     name = "MGCosim.Tests.Generators.SynchronousGeneratorPowerStep"
-    stop, t_step, height = 4.0, 0.5, 0.005
-    r = simulated(name, stop, 0.01)
+    stop, t_step = 4.0, 0.5
+    r = compiled(name).with_params(dFR_step=height).simulate(
+        t=(0.0, stop), dt=0.01, config=rumoca.SimConfig(**CONFIG))
     out = ["P_m", "omega", "P_e", "Q_e", "I_re", "I_im"]
     f = simulate_fmu(str(fmus.fmu_path("SynchronousGenerator")), stop_time=stop,
                      output_interval=0.01, output=out,
                      input=step_signal(stop, t_step, height, "dFR", V_re=1.0, V_im=0.0))
     check(r, f, [(f"sg.{n}", n) for n in out], left=(t_step,))
-    # the comparison covers the ramp-rate limit: dP_m/dt reached r_l on the machine base
+    # which regime the comparison covered: dP_m/dt on the machine base against r_l
     p = fmus.start_values("SynchronousGenerator", "parameter")
     k = p["S_rated"] / p["S_base"]
     rate = np.max(np.diff(f["P_m"]) / np.diff(f["time"])) / k
-    assert rate == pytest.approx(p["r_l"], rel=1e-6)
+    if ramp_limited:
+        assert rate == pytest.approx(p["r_l"], rel=1e-6)
+    else:
+        assert rate < 0.5 * p["r_l"]
     # and the step is fully delivered at the end (droop is small on a stiff bus)
     assert f["P_m"][-1] - f["P_m"][0] == pytest.approx(height, rel=0.02)
 
