@@ -31,6 +31,13 @@ from orchestrator.scenario import Scenario, ScenarioError
 
 __all__ = ["System", "build", "run", "CASE_PARAMETERS", "DEFAULT_RECORD", "start_topology"]
 
+#: Settings of the test microgrid that are not Table II defaults of the FMUs.  The IGs run
+#: with constant reactive power (PQ mode) and the SGs' AVRs hold the voltages: with integral
+#: voltage control in the IGs as well, closing TSW1 (a 0.04 pu tie between IG1 at 742 and
+#: IG2 at 736, whose set points differ by 0.008 pu) makes a power flow holding both voltages
+#: circulate 0.42 and 0.49 pu of reactive power (4 to 5 times the IG ratings).
+MICROGRID_PARAMETERS = {"InverterGenerator": {"K_pV": 0.0, "K_iV": 0.0}}
+
 #: Table IV: parameters that differ from Table II, per case and FMU kind
 CASE_PARAMETERS = {
     1: {},
@@ -71,6 +78,16 @@ def operating_point(
     about 1e-8 pu here); the returned flow is one consistent power-flow solution, so the
     units start in exact equilibrium whatever the sharing residual.
     """
+    key = (id(model), tuple(bool(x) for x in states), v_ref, tol)
+    if key not in _OP_CACHE:
+        _OP_CACHE[key] = _operating_point(model, key[1], v_ref, tol)
+    return _OP_CACHE[key]
+
+
+_OP_CACHE: dict = {}
+
+
+def _operating_point(model, states, v_ref, tol) -> network.PowerFlowResult:
     dgs = model.dgs
     share = np.array([d.s_rated_mva for d in dgs])
     share = share / share.sum()
@@ -80,7 +97,9 @@ def operating_point(
 
     def solve(vset, p_total):
         points = {d.name: (share[k] * p_total, vset[k]) for k, d in enumerate(dgs)}
-        return network.run_power_flow(model, states, points)
+        return _dg_outputs_from_voltages(
+            model, states, network.run_power_flow(model, states, points)
+        )
 
     def q_error(res):
         return res.q_dg[1:] - share[1:] * res.q_dg.sum()
@@ -107,6 +126,28 @@ def operating_point(
     raise RuntimeError(
         f"reactive power sharing did not converge: largest error {np.max(np.abs(q_error(res)))}"
     )
+
+
+def _dg_outputs_from_voltages(
+    model, states, pf: network.PowerFlowResult
+) -> network.PowerFlowResult:
+    """Recompute each DG's P and Q from the solved voltages (S = V conj(Y V - I_load)).
+
+    pandapower 3.5 reports the reactive output of a PV generator at a bus that also has a
+    ZIP load with an error of up to 4e-5 pu here (the bus balance with the reported values
+    does not close, while the voltages solve the network to 5e-8); the DGs are initialized
+    from the voltages, so their outputs must be the ones those voltages imply.
+    """
+    from orchestrator.analysis.mgmodel import admittance_matrix, load_current
+
+    n = len(model.nodes)
+    v = pf.v[:n]
+    i_net = admittance_matrix(model, states) @ v - load_current(model, v)
+    idx = model.node_index()
+    s = np.array([v[idx[d.node]] * np.conj(i_net[idx[d.node]]) for d in model.dgs])
+    pf.p_dg = s.real.copy()
+    pf.q_dg = s.imag.copy()
+    return pf
 
 
 def start_topology(model: network.NetworkModel, ops: tuple[str, ...]) -> tuple[bool, ...]:
@@ -148,6 +189,42 @@ def _norton(kind: str, s_rated: float) -> tuple[float, float]:
     return float(g), float(b)
 
 
+def dg_units(model: network.NetworkModel, pf: network.PowerFlowResult, case: int = 2):
+    """(component name, FMU kind, start values) of every DG at a power-flow operating point.
+
+    Names are ``sg1..sgG`` and ``ig1..igI`` in ``model.dgs`` order; the start values put
+    each unit in equilibrium at the power flow (P0, Q0, V0, theta0, and the matching
+    terminal voltage inputs) with the case's parameters (Table IV).
+    """
+    idx = model.node_index()
+    out = []
+    n_sg = n_ig = 0
+    for k, dg in enumerate(model.dgs):
+        if dg.kind == "synchronous":
+            kind, n_sg = "SynchronousGenerator", n_sg + 1
+            name = f"sg{n_sg}"
+        else:
+            kind, n_ig = "InverterGenerator", n_ig + 1
+            name = f"ig{n_ig}"
+        v = pf.v[idx[dg.node]]
+        if v == 0:
+            raise ScenarioError(f"{dg.name} at node {dg.node} is de-energized in the topology")
+        start = {
+            "S_rated": dg.s_rated_mva,
+            "S_base": model.s_base_mva,
+            "P0": float(pf.p_dg[k]),
+            "Q0": float(pf.q_dg[k]),
+            "V0": float(abs(v)),
+            "theta0": float(np.angle(v)),
+            "V_re": float(v.real),
+            "V_im": float(v.imag),
+            **MICROGRID_PARAMETERS.get(kind, {}),
+            **CASE_PARAMETERS[case].get(kind, {}),
+        }
+        out.append((name, kind, start))
+    return out
+
+
 def _indexed(name: str, k: int) -> str:
     return f"{name}[{k}]"
 
@@ -184,33 +261,15 @@ def build(scn: Scenario, ffc_sets=None) -> System:
     model = network.build_test_microgrid()
     states = start_topology(model, scn.start_topology)
     pf = operating_point(model, states)
-    idx = model.node_index()
     case = CASE_PARAMETERS[scn.case]
     comps: list[Component] = []
     conns: list[Connection] = []
     sg: list[str] = []
     ig: list[str] = []
     g_n, b_n = [], []
-    for k, dg in enumerate(model.dgs):
-        kind = "SynchronousGenerator" if dg.kind == "synchronous" else "InverterGenerator"
-        name = f"sg{len(sg) + 1}" if kind == "SynchronousGenerator" else f"ig{len(ig) + 1}"
+    for k, (name, kind, start) in enumerate(dg_units(model, pf, scn.case)):
+        dg = model.dgs[k]
         (sg if kind == "SynchronousGenerator" else ig).append(name)
-        v = pf.v[idx[dg.node]]
-        if v == 0:
-            raise ScenarioError(
-                f"{dg.name} at node {dg.node} is de-energized in the start topology"
-            )
-        start = {
-            "S_rated": dg.s_rated_mva,
-            "S_base": model.s_base_mva,
-            "P0": float(pf.p_dg[k]),
-            "Q0": float(pf.q_dg[k]),
-            "V0": float(abs(v)),
-            "theta0": float(np.angle(v)),
-            "V_re": float(v.real),
-            "V_im": float(v.imag),
-            **case.get(kind, {}),
-        }
         comps.append(Component(name, fmus.fmu_path(kind), start))
         g, b = _norton(kind, dg.s_rated_mva)
         g_n.append(g)

@@ -1,0 +1,348 @@
+"""The analytical model of a reconfigurable microgrid (paper Sec. II-B, eqs. (1)-(16)).
+
+For one switch operation (topology B -> topology A) around the power flow of B:
+
+* ``Y_B``, ``Y_A``: bus admittance matrices (positive-sequence pi lines with charging) of
+  the energized nodes, in the real 2N form of (2) (``[[G, -B], [B, G]]`` blocks);
+* ``dI_T`` (4): the step of injection the topology change causes, ``Y_A V0 - Y_B V0``
+  restricted to the nodes energized after, minus the current that loads of newly energized
+  nodes draw at V0 (their voltage is taken as that of the live side of the closing switch);
+* the DG models A_DG, B_DG, C_DG, D_DG (5)-(6) from the DG FMUs' Model Exchange interface
+  (:func:`orchestrator.linearize.linearize`): inputs the terminal voltage, outputs the Norton
+  current (D_DG is the Norton admittance the Network folds in);
+* ``D_L`` (7): the ZIP loads' current Jacobian at V0;
+* ``Z`` (8), ``K_X``, ``K_I`` (10)-(11), ``A_MG``, ``B_MG`` (12), the COI row (13) and
+  p(s) (14)-(16): the response of the load demand (loads plus losses, that is the DGs'
+  total terminal output) to the NR-initiating step.
+
+The DGs' local PFC/IRE/AVR loops are inside their FMUs and so inside A_MG; the SFC/FFC
+references (dFR) are held at zero for p(s) and closed separately for the closed-loop model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cache
+
+import control
+import numpy as np
+
+from orchestrator import fmus, network
+from orchestrator.linearize import Linearization, linearize
+
+__all__ = [
+    "OperationModel",
+    "operation_model",
+    "admittance_matrix",
+    "load_current",
+    "load_jacobian",
+    "to_real",
+    "OperationError",
+]
+
+
+class OperationError(ValueError):
+    """A switch operation the analysis cannot take (no change, islands a DG, ...)."""
+
+
+def to_real(y: np.ndarray) -> np.ndarray:
+    """Complex N x N matrix -> real 2N x 2N with [[G, -B], [B, G]] blocks (paper (2))."""
+    n = y.shape[0]
+    out = np.zeros((2 * n, 2 * n))
+    out[0::2, 0::2] = y.real
+    out[0::2, 1::2] = -y.imag
+    out[1::2, 0::2] = y.imag
+    out[1::2, 1::2] = y.real
+    return out
+
+
+def _vec(v: np.ndarray) -> np.ndarray:
+    out = np.empty(2 * len(v))
+    out[0::2], out[1::2] = v.real, v.imag
+    return out
+
+
+def _cplx(x: np.ndarray) -> np.ndarray:
+    return x[0::2] + 1j * x[1::2]
+
+
+def admittance_matrix(model: network.NetworkModel, closed) -> np.ndarray:
+    """Complex bus admittance matrix of every node for a switch state (lines, charging)."""
+    idx = model.node_index()
+    sw_of = {s.branch: k for k, s in enumerate(model.switches)}
+    y = np.zeros((len(model.nodes), len(model.nodes)), dtype=complex)
+    for b in model.branches:
+        if not b.in_service or (b.name in sw_of and not closed[sw_of[b.name]]):
+            continue
+        i, j = idx[b.from_node], idx[b.to_node]
+        ys = 1.0 / complex(b.r, b.x)
+        ysh = 0.5j * b.b
+        y[i, i] += ys + ysh
+        y[j, j] += ys + ysh
+        y[i, j] -= ys
+        y[j, i] -= ys
+    return y
+
+
+def load_current(model: network.NetworkModel, v: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """ZIP load currents as injections (negative of consumption), per node."""
+    out = np.zeros(len(model.nodes), dtype=complex)
+    for k, n in enumerate(model.nodes):
+        if v[k] == 0 or (n.p0 == 0 and n.q0 == 0):
+            continue
+        m = abs(v[k])
+        zp, ip, pp = n.zip_p
+        zq, iq, pq = n.zip_q
+        s = scale * complex(n.p0 * (zp * m * m + ip * m + pp), n.q0 * (zq * m * m + iq * m + pq))
+        out[k] = -np.conj(s / v[k])
+    return out
+
+
+def load_jacobian(model: network.NetworkModel, v: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """D_L of (7): d(load injection)/dV in real 2N form, central differences per node."""
+    n = len(model.nodes)
+    d = np.zeros((2 * n, 2 * n))
+    h = 1e-7
+    for k in range(n):
+        if v[k] == 0:
+            continue
+        for part, dv in ((0, h), (1, 1j * h)):
+            vp, vm = v.copy(), v.copy()
+            vp[k] += dv
+            vm[k] -= dv
+            di = (load_current(model, vp, scale)[k] - load_current(model, vm, scale)[k]) / (2 * h)
+            d[2 * k, 2 * k + part] = di.real
+            d[2 * k + 1, 2 * k + part] = di.imag
+    return d
+
+
+@cache
+def _linearized_dg(kind: str, items: tuple) -> Linearization:
+    start = dict(items)
+    if kind == "SynchronousGenerator":
+        outs = ["I_re", "I_im", "omega", "P_m", "P_e"]
+    else:
+        outs = ["I_re", "I_im", "f_meas", "P_IG", "P_IG"]
+    return linearize(fmus.fmu_path(kind), inputs=["V_re", "V_im", "dFR"], outputs=outs,
+                     start=start)
+
+
+@dataclass
+class OperationModel:
+    """The linear model of one switch operation; see the module docstring."""
+
+    label: str
+    nodes: list[str]  # energized after the operation, the order of every 2N vector
+    V0: np.ndarray  # complex, at those nodes (newly energized: live-side voltage)
+    Y_B: np.ndarray
+    Y_A: np.ndarray
+    D_DG: np.ndarray
+    D_L: np.ndarray
+    dI_T: np.ndarray
+    Z: np.ndarray
+    K_X: np.ndarray
+    K_I: np.ndarray
+    A_MG: np.ndarray
+    B_MG: np.ndarray
+    C_DG: np.ndarray
+    coi: np.ndarray  # row: Delta f = coi @ X (13)
+    dg_names: list[str]
+    dg_lin: list[Linearization]
+    dg_slices: list[slice]
+    B_FR: np.ndarray  # columns: d(state)/d(dFR of each DG)
+    P_out: np.ndarray  # rows: P_m of SGs / P_IG of IGs (system pu) from the states
+    pf_before: network.PowerFlowResult = field(repr=False, default=None)
+
+    def p_system(self) -> control.StateSpace:
+        """p(s) of (14)-(16): NR step -> Delta P_L (= Delta P_DG), as a state space."""
+        b = (self.B_MG @ self.dI_T).reshape(-1, 1)
+        d = np.array([[-(self.K_I @ self.dI_T)]])
+        return control.ss(self.A_MG, b, self.K_X.reshape(1, -1), d)
+
+    def p_freq(self, s) -> np.ndarray:
+        """p(s) evaluated at complex frequencies ``s``."""
+        b = self.B_MG @ self.dI_T
+        n = self.A_MG.shape[0]
+        s = np.atleast_1d(np.asarray(s, dtype=complex))
+        return np.array(
+            [self.K_X @ np.linalg.solve(si * np.eye(n) - self.A_MG, b) for si in s]
+        ) - self.K_I @ self.dI_T
+
+    def dpl_inf(self) -> float:
+        """Delta P_L(inf) = p(0).
+
+        A_MG has the zero eigenvalue of the common angle (the phasor frame is fixed at f0,
+        and with the SFC open the frequency settles off nominal); P_L does not see that
+        mode, so p(0) is finite and taken as p(s) at s = 1e-6 1/s.
+        """
+        return float(self.p_freq(1e-6).real[0])
+
+    def df_system(self) -> control.StateSpace:
+        """b(s) of (15): NR step -> Delta f (COI, pu), with dFR held at zero."""
+        b = (self.B_MG @ self.dI_T).reshape(-1, 1)
+        return control.ss(self.A_MG, b, self.coi.reshape(1, -1), 0.0)
+
+
+def operation_model(
+    model: network.NetworkModel,
+    before,
+    after,
+    case: int = 2,
+    label: str = "",
+) -> OperationModel:
+    """Build the analytical model of the operation ``before -> after`` (switch states).
+
+    Raises
+    ------
+    OperationError
+        If the operation does not change the topology, or leaves a DG de-energized.
+    """
+    from orchestrator import microgrid
+
+    before, after = tuple(bool(x) for x in before), tuple(bool(x) for x in after)
+    if before == after:
+        raise OperationError(f"operation {label!r} does not change the topology")
+    en_b = network.energized_nodes(model, before)
+    en_a = network.energized_nodes(model, after)
+    idx = model.node_index()
+    for d in model.dgs:
+        if not en_a[idx[d.node]]:
+            raise OperationError(f"operation {label!r} would island or de-energize {d.name}")
+    try:
+        pf = microgrid.operating_point(model, before)
+    except RuntimeError as exc:
+        raise OperationError(f"operation {label!r}: no power-flow solution: {exc}") from exc
+    v_all = pf.v.copy()
+    # newly energized nodes take the voltage of the live side of the closing switch
+    new = en_a & ~en_b
+    if new.any():
+        ya = admittance_matrix(model, after)
+        for _ in range(len(model.nodes)):
+            todo = [k for k in np.flatnonzero(new) if v_all[k] == 0]
+            if not todo:
+                break
+            for k in todo:
+                nbr = [j for j in np.flatnonzero(ya[k]) if j != k and v_all[j] != 0]
+                if nbr:
+                    v_all[k] = v_all[nbr[0]]
+    sel = np.flatnonzero(en_a)
+    nodes = [model.nodes[k].id for k in sel]
+    v0 = v_all[sel]
+    y_b_full = admittance_matrix(model, before)
+    y_a_full = admittance_matrix(model, after)
+    # (4): dI_T = Y_A V0 - (currents before), on the nodes energized after
+    i_before = y_b_full @ np.where(en_b, pf.v, 0)
+    i_after = y_a_full[np.ix_(sel, sel)] @ v0
+    i_load_new = load_current(model, np.where(new, v_all, 0))[sel]
+    di_t = _vec(i_after - i_before[sel] - i_load_new)
+    Y_B = to_real(y_b_full[np.ix_(sel, sel)])
+    Y_A = to_real(y_a_full[np.ix_(sel, sel)])
+    D_L = load_jacobian(model, np.where(en_a, v_all, 0))
+    keep = np.ravel(np.column_stack([2 * sel, 2 * sel + 1]))
+    D_L = D_L[np.ix_(keep, keep)]
+
+    units = microgrid.dg_units(model, pf, case)
+    lins = [_linearized_dg(kind, tuple(sorted(start.items()))) for _, kind, start in units]
+    nx = [lin.A.shape[0] for lin in lins]
+    n_x, n_v = sum(nx), 2 * len(sel)
+    A = np.zeros((n_x, n_x))
+    B = np.zeros((n_x, n_v))
+    C = np.zeros((n_v, n_x))
+    D = np.zeros((n_v, n_v))
+    B_FR = np.zeros((n_x, len(units)))
+    P_out = np.zeros((len(units), n_x))
+    coi = np.zeros(n_x)
+    slices = []
+    pos = {nid: k for k, nid in enumerate(nodes)}
+    m_total = 0.0
+    o = 0
+    for k, ((name, kind, start), lin) in enumerate(zip(units, lins, strict=True)):
+        sl = slice(o, o + nx[k])
+        slices.append(sl)
+        n = pos[model.dgs[k].node]
+        rows = [2 * n, 2 * n + 1]
+        A[sl, sl] = lin.A
+        B[sl, rows[0] : rows[1] + 1] = lin.B[:, :2]
+        B_FR[sl, k] = lin.B[:, 2]
+        C[rows[0] : rows[1] + 1, sl] += lin.C[:2]
+        # the Norton admittance: I_DG = C x - D_DG V (6)
+        D[rows[0] : rows[1] + 1, rows[0] : rows[1] + 1] -= lin.D[:2, :2]
+        P_out[k, sl] = lin.C[3]
+        if kind == "SynchronousGenerator":
+            w = start["S_rated"] * fmus.start_values(kind)["M"]
+            coi[sl] += w * lin.C[2]
+            m_total += w
+        o += nx[k]
+    coi /= m_total
+    # the Norton admittances of the SGs as the Network sees them (the FMU's own G_N, B_N)
+    d_dg = np.zeros((n_v, n_v))
+    for k, (_, kind, start) in enumerate(units):
+        g, b = microgrid._norton(kind, start["S_rated"])
+        n = pos[model.dgs[k].node]
+        d_dg[2 * n : 2 * n + 2, 2 * n : 2 * n + 2] += to_real(np.array([[complex(g, b)]]))
+    # the DG linearization's D block (d I_N / dV) must be zero: Norton current from states only
+    if np.max(np.abs(D)) > 1e-8:
+        raise OperationError("a DG's Norton current depends on its terminal voltage")
+    Z = np.linalg.inv(Y_A + d_dg - D_L)
+    # (9)-(11): Delta P_DG = V0^T dI_DG + I_DG0^T dV with dI_DG = C x - D_DG dV
+    i_dg0 = np.zeros(n_v)
+    for k, (_, _, start) in enumerate(units):
+        n = pos[model.dgs[k].node]
+        v = complex(start["V_re"], start["V_im"])
+        s = complex(start["P0"], start["Q0"])
+        i_t = np.conj(s / v)
+        i_dg0[2 * n], i_dg0[2 * n + 1] = i_t.real, i_t.imag
+    v0r = _vec(v0)
+    dg_rows = np.zeros(n_v, dtype=bool)
+    for k in range(len(units)):
+        n = pos[model.dgs[k].node]
+        dg_rows[2 * n : 2 * n + 2] = True
+    v0_dg = np.where(dg_rows, v0r, 0.0)
+    i0_dg = i_dg0
+    K_X = (v0_dg @ C) + (i0_dg - v0_dg @ d_dg) @ Z @ C
+    K_I = (i0_dg - v0_dg @ d_dg) @ Z
+    A_MG = A + B @ Z @ C
+    B_MG = -B @ Z
+    # The phasors are in a frame fixed at f0, so the DG angles (rotor angles, PLL angles)
+    # drift with any frequency deviation, by several radians over a frequency excursion.
+    # The microgrid after the operation only sees relative angles, but a model linearized
+    # about the state before the operation (not an equilibrium of the new topology) is not
+    # exactly invariant to a common rotation r of all angles.  Measuring the angles from
+    # the centre of inertia (theta_coi = coi_angle @ x) makes it so: the rotation direction
+    # is removed from A_MG and K_X (A_MG r = 0, K_X r = 0), which is the model in the COI
+    # frame.
+    names = [st for lin in lins for st in lin.states]
+    kinds = [kind for (_, kind, _), lin in zip(units, lins, strict=True) for _ in lin.states]
+    r = np.array([1.0 if st in ("delta", "theta") else 0.0 for st in names])
+    coi_angle = np.array(
+        [1.0 if (st == "delta" and kd == "SynchronousGenerator") else 0.0
+         for st, kd in zip(names, kinds, strict=True)]
+    )
+    if not coi_angle.any():
+        coi_angle = r.copy()
+    coi_angle /= coi_angle @ r
+    A_MG = A_MG - np.outer(A_MG @ r, coi_angle)
+    K_X = K_X - (K_X @ r) * coi_angle
+    return OperationModel(
+        label=label,
+        nodes=nodes,
+        V0=v0,
+        Y_B=Y_B,
+        Y_A=Y_A,
+        D_DG=d_dg,
+        D_L=D_L,
+        dI_T=di_t,
+        Z=Z,
+        K_X=K_X,
+        K_I=K_I,
+        A_MG=A_MG,
+        B_MG=B_MG,
+        C_DG=C,
+        coi=coi,
+        dg_names=[u[0] for u in units],
+        dg_lin=lins,
+        dg_slices=slices,
+        B_FR=B_FR,
+        P_out=P_out,
+        pf_before=pf,
+    )
