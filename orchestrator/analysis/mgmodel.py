@@ -123,8 +123,7 @@ def _linearized_dg(kind: str, items: tuple) -> Linearization:
         outs = ["I_re", "I_im", "omega", "P_m", "P_e"]
     else:
         outs = ["I_re", "I_im", "f_meas", "P_IG", "P_IG"]
-    return linearize(fmus.fmu_path(kind), inputs=["V_re", "V_im", "dFR"], outputs=outs,
-                     start=start)
+    return linearize(fmus.fmu_path(kind), inputs=["V_re", "V_im", "dFR"], outputs=outs, start=start)
 
 
 @dataclass
@@ -164,9 +163,10 @@ class OperationModel:
         b = self.B_MG @ self.dI_T
         n = self.A_MG.shape[0]
         s = np.atleast_1d(np.asarray(s, dtype=complex))
-        return np.array(
-            [self.K_X @ np.linalg.solve(si * np.eye(n) - self.A_MG, b) for si in s]
-        ) - self.K_I @ self.dI_T
+        return (
+            np.array([self.K_X @ np.linalg.solve(si * np.eye(n) - self.A_MG, b) for si in s])
+            - self.K_I @ self.dI_T
+        )
 
     def dpl_inf(self) -> float:
         """Delta P_L(inf) = p(0).
@@ -315,8 +315,10 @@ def operation_model(
     kinds = [kind for (_, kind, _), lin in zip(units, lins, strict=True) for _ in lin.states]
     r = np.array([1.0 if st in ("delta", "theta") else 0.0 for st in names])
     coi_angle = np.array(
-        [1.0 if (st == "delta" and kd == "SynchronousGenerator") else 0.0
-         for st, kd in zip(names, kinds, strict=True)]
+        [
+            1.0 if (st == "delta" and kd == "SynchronousGenerator") else 0.0
+            for st, kd in zip(names, kinds, strict=True)
+        ]
     )
     if not coi_angle.any():
         coi_angle = r.copy()

@@ -1,0 +1,235 @@
+"""Feedforward controllers of paper (26)-(29), designed per switch operation.
+
+For an operation with load-demand response p(s) (14)-(16), the FFCs are
+
+    S_g(s) = alpha_g p(s) / ((s T_L + 1) t_hat_g(s)) * 1/(s tau + 1)              (28)
+    H_i(s) = (beta_i + s T_L gamma_i / (s T_H + 1)) p(s) / ((s T_L + 1) v_hat_i(s))  (29)
+
+driven by the NR-initiating step.  t_hat_g, v_hat_i are the prime-mover and IG models the
+FFC designer believes: T_1g (1 + e), T_Ei (1 + e) for a model error e.  S_g of (28) is
+improper by one degree (t_g has relative degree 2, (s T_L + 1) gives one back, p is
+biproper), so it gets the roll-off 1/(s tau + 1), tau = T_H, the same time constant the IG
+branch uses.
+
+Three load models for p(s):
+
+``network``  the analytical model of the operation (:mod:`orchestrator.analysis.mgmodel`),
+             reduced to ``order`` states by balanced truncation (python-control / slycot);
+``static``   p(s) = Delta P_L: the difference of two power flows (loads plus losses);
+``nominal``  p(s) = the nominal power of the loads the operation restores (or sheds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import control
+import numpy as np
+
+from orchestrator import fmus, network
+from orchestrator.analysis.mgmodel import OperationModel, operation_model
+
+__all__ = [
+    "FfcDesignResult",
+    "reduced_p",
+    "design",
+    "design_for_scenario",
+    "operation_states",
+    "static_dpl",
+    "nominal_dpl",
+]
+
+_s = control.tf("s")
+
+
+def _params():
+    sg = fmus.start_values("SynchronousGenerator")
+    ig = fmus.start_values("InverterGenerator")
+    sup = fmus.start_values("Supervisor")
+    return sg, ig, sup
+
+
+def _array(values: dict, name: str) -> list[float]:
+    keys = sorted(
+        (k for k in values if k.startswith(name + "[")), key=lambda k: int(k[len(name) + 1 : -1])
+    )
+    return [values[k] for k in keys]
+
+
+def t_hat(sg: dict, e: float = 0.0) -> control.TransferFunction:
+    """The prime-mover model (19) with T_1 scaled by (1 + e)."""
+    t1 = sg["T1"] * (1 + e)
+    return (
+        (sg["T3"] * _s + 1)
+        / (t1 * sg["T2"] * _s**2 + t1 * _s + 1)
+        * (sg["T4"] * _s + 1)
+        / ((sg["T5"] * _s + 1) * (sg["T6"] * _s + 1))
+    )
+
+
+def v_hat(ig: dict, e: float = 0.0) -> control.TransferFunction:
+    """The IG model (20) with T_E scaled by (1 + e)."""
+    return 1 / (ig["T_E"] * (1 + e) * _s + 1)
+
+
+def _without_rotation(om: OperationModel) -> control.StateSpace:
+    """p(s) with the common-angle mode removed (angles relative to the first SG's)."""
+    names = [st for lin in om.dg_lin for st in lin.states]
+    r = np.array([1.0 if st in ("delta", "theta") else 0.0 for st in names])
+    ref = names.index("delta") if "delta" in names else int(np.argmax(r))
+    n = len(names)
+    m = np.eye(n) - np.outer(r, np.eye(n)[ref])
+    keep = [k for k in range(n) if k != ref]
+    a = (m @ om.A_MG)[np.ix_(keep, keep)]
+    b = (m @ om.B_MG @ om.dI_T)[keep].reshape(-1, 1)
+    c = om.K_X[keep].reshape(1, -1)
+    d = np.array([[-(om.K_I @ om.dI_T)]])
+    return control.ss(a, b, c, d)
+
+
+def reduced_p(om: OperationModel, order: int = 4) -> tuple[control.StateSpace, float]:
+    """p(s) reduced by balanced truncation, with the H-infinity norm of the error.
+
+    Returns
+    -------
+    (StateSpace, float)
+        The reduced p(s) (the DC gain matched) and ||p - p_reduced||_inf.
+    """
+    full = _without_rotation(om)
+    if order == 0:
+        red = control.ss([], [], [], [[float(full.dcgain())]])
+    else:
+        red = control.balred(full, order, method="matchdc")
+    w = np.logspace(-3, 3, 400)
+    err = np.max(np.abs(full(1j * w).ravel() - red(1j * w).ravel()))
+    return red, float(err)
+
+
+@dataclass
+class FfcDesignResult:
+    """The FFCs of one operation and what they were designed from."""
+
+    label: str
+    load_model: str
+    p: control.StateSpace | control.TransferFunction
+    p_reduction_error: float
+    dpl_inf: float
+    S: list  # S_g(s) per SG (python-control)
+    H: list  # H_i(s) per IG
+
+
+def design(
+    p_of_s,
+    error: float = 0.0,
+    label: str = "",
+    load_model: str = "network",
+    p_reduction_error: float = 0.0,
+) -> FfcDesignResult:
+    """The FFC filters (28)-(29) of every DG for a load-demand response p(s)."""
+    sg, ig, sup = _params()
+    alpha, beta, gamma = _array(sup, "alpha"), _array(sup, "beta"), _array(sup, "gamma")
+    t_l, t_h = sup["T_L"], sup["T_H"]
+    p_tf = control.ss2tf(p_of_s) if isinstance(p_of_s, control.StateSpace) else p_of_s
+    if not isinstance(p_tf, control.TransferFunction):
+        p_tf = control.tf([float(p_of_s)], [1.0])
+    roll = 1 / (t_h * _s + 1)
+    s_common = p_tf / ((t_l * _s + 1) * t_hat(sg, error)) * roll
+    h_common = p_tf / ((t_l * _s + 1) * v_hat(ig, error))
+    S = [control.minreal(a * s_common, verbose=False) for a in alpha]
+    H = [
+        control.minreal((b + t_l * g * _s / (t_h * _s + 1)) * h_common, verbose=False)
+        for b, g in zip(beta, gamma, strict=True)
+    ]
+    return FfcDesignResult(
+        label, load_model, p_of_s, p_reduction_error, float(np.real(p_tf(0))), S, H
+    )
+
+
+def operation_states(model, start, operations):
+    """(before, after) switch states of every operation of a scenario."""
+    names = [s.name for s in model.switches]
+    state = list(start)
+    out = []
+    for op in operations:
+        before = tuple(state)
+        state[names.index(op.switch)] = op.action == "close"
+        out.append((before, tuple(state)))
+    return out
+
+
+def static_dpl(model, before, after) -> float:
+    """Delta P_L (loads plus losses) from the power flows before and after the operation
+    (the DGs hold the voltages of the flow before; generation shared by rating)."""
+    from orchestrator import microgrid
+
+    pf0 = microgrid.operating_point(model, before)
+    idx = model.node_index()
+    share = np.array([d.s_rated_mva for d in model.dgs])
+    share /= share.sum()
+    total = pf0.p_dg.sum()
+    for _ in range(4):
+        pts = {d.name: (share[k] * total, abs(pf0.v[idx[d.node]])) for k, d in enumerate(model.dgs)}
+        pf1 = network.run_power_flow(model, after, pts)
+        total = pf1.p_load + pf1.p_loss
+    return float(total - (pf0.p_load + pf0.p_loss))
+
+
+def nominal_dpl(model, before, after) -> float:
+    """The nominal power of the loads the operation energizes (minus those it de-energizes)."""
+    en_b = network.energized_nodes(model, before)
+    en_a = network.energized_nodes(model, after)
+    p0 = np.array([n.p0 for n in model.nodes])
+    return float(p0[en_a & ~en_b].sum() - p0[en_b & ~en_a].sum())
+
+
+@cache
+def _operation(before, after, case, label):
+    return operation_model(network_model(), before, after, case=case, label=label)
+
+
+@cache
+def network_model():
+    return network.build_test_microgrid()
+
+
+@cache
+def _design_cached(before, after, case, load_model, order, error, label) -> FfcDesignResult:
+    model = network_model()
+    if load_model == "network":
+        om = _operation(before, after, case, label)
+        p, err = reduced_p(om, order)
+        return design(p, error, label, load_model, err)
+    if load_model == "static":
+        return design(
+            control.tf([static_dpl(model, before, after)], [1.0]), error, label, load_model
+        )
+    if load_model == "nominal":
+        return design(
+            control.tf([nominal_dpl(model, before, after)], [1.0]), error, label, load_model
+        )
+    raise ValueError(f"load_model = {load_model!r} must be network, static or nominal")
+
+
+def design_for_scenario(scn):
+    """The ``ffc_sets(system, k, op)`` callback :func:`orchestrator.microgrid.build` uses."""
+    from orchestrator.microgrid import start_topology
+
+    model = network_model()
+    start = start_topology(model, scn.start_topology)
+    states = operation_states(model, start, scn.operations)
+
+    def ffc_sets(system, k, op):
+        before, after = states[k]
+        res = _design_cached(
+            before,
+            after,
+            scn.case,
+            scn.ffc.load_model,
+            scn.ffc.order,
+            scn.ffc.error,
+            f"{op.action} {op.switch} at {op.time:g} s",
+        )
+        return res.S, res.H
+
+    return ffc_sets
