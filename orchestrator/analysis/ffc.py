@@ -141,9 +141,8 @@ def design(
         control.minreal((b + t_l * g * _s / (t_h * _s + 1)) * h_common, verbose=False)
         for b, g in zip(beta, gamma, strict=True)
     ]
-    return FfcDesignResult(
-        label, load_model, p_of_s, p_reduction_error, float(np.real(p_tf(0))), S, H
-    )
+    dc = float(np.real(control.dcgain(p_tf)))
+    return FfcDesignResult(label, load_model, p_of_s, p_reduction_error, dc, S, H)
 
 
 def operation_states(model, start, operations):

@@ -256,7 +256,7 @@ def operation_model(
     pos = {nid: k for k, nid in enumerate(nodes)}
     m_total = 0.0
     o = 0
-    for k, ((name, kind, start), lin) in enumerate(zip(units, lins, strict=True)):
+    for k, ((_, kind, start), lin) in enumerate(zip(units, lins, strict=True)):
         sl = slice(o, o + nx[k])
         slices.append(sl)
         n = pos[model.dgs[k].node]
