@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
+from pathlib import Path
 
 __all__ = ["main", "build_parser"]
 
@@ -49,6 +50,33 @@ def _fmus_check(args: argparse.Namespace) -> int:
     return 0 if checks.run_all(verbose=True) else 1
 
 
+def _run(args: argparse.Namespace) -> int:
+    from orchestrator import runner, scenario
+
+    scn = scenario.load(args.scenario)
+    changes = {}
+    if args.case is not None:
+        changes["case"] = args.case
+    if args.delay is not None:
+        changes["communication__delay"] = args.delay
+    if args.step is not None:
+        changes["step"] = args.step
+    if args.stop is not None:
+        changes["stop_time"] = args.stop
+    if changes:
+        scn = scn.with_changes(**changes)
+    result = runner.run_scenario(scn, args.out, progress=not args.no_progress)
+    print((Path(args.out) / "metrics.md").read_text())
+    if result.error:
+        print(f"mgcosim: run failed: {result.error}", file=sys.stderr)
+        print(
+            f"mgcosim: results up to t = {result.error.time:.6f} s are in {args.out}",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser with every subcommand."""
     p = argparse.ArgumentParser(
@@ -72,6 +100,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fc.set_defaults(func=_fmus_check)
     f.set_defaults(func=lambda a: (f.print_help(), 0)[1])
+
+    r = sub.add_parser(
+        "run",
+        help="run one scenario (TOML) and write results, a plot and metrics",
+        description="Run one co-simulation scenario (see scenarios/README.md) and write "
+        "results.parquet/.csv, run.png and metrics.json/.md into --out.",
+    )
+    r.add_argument("scenario", metavar="SCENARIO.toml")
+    r.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    r.add_argument("--case", type=int, choices=[1, 2, 3, 4], help="override the case")
+    r.add_argument("--delay", type=float, help="override the FFC delay dT_d [s]")
+    r.add_argument("--step", type=float, help="override the communication step h [s]")
+    r.add_argument("--stop", type=float, help="override the stop time [s]")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    r.set_defaults(func=_run)
     return p
 
 
@@ -88,6 +131,6 @@ def main(argv: list[str] | None = None) -> int:
     except CliError as exc:
         print(f"mgcosim: error: {exc}", file=sys.stderr)
         return 2
-    except (ValueError, FileNotFoundError) as exc:
+    except (ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f"mgcosim: error: {exc}", file=sys.stderr)
         return 2

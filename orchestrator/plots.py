@@ -1,0 +1,93 @@
+"""Figures of a run: COI frequency, node voltages and DG powers (PNG, matplotlib Agg)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import pandas as pd  # noqa: E402
+
+__all__ = ["plot_run", "plot_cases"]
+
+
+def _cols(data: pd.DataFrame, suffix: str) -> list[str]:
+    return [c for c in data.columns if c.endswith(suffix)]
+
+
+def plot_run(
+    data: pd.DataFrame,
+    path: str | Path,
+    title: str = "",
+    f0: float = 60.0,
+    operations: list[float] | None = None,
+) -> Path:
+    """Four panels: f (Hz), |V| at every node, SG and IG powers; dashed lines at operations."""
+    fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    t = data.index.to_numpy()
+    if "sup.f_coi" in data:
+        ax[0].plot(t, data["sup.f_coi"] * f0, color="k")
+    ax[0].set_ylabel("COI frequency f [Hz]")
+    vm = [c for c in data.columns if c.startswith("net.Vmag[")]
+    for c in vm:
+        # de-energized nodes (|V| = 0) are left out of the panel
+        ax[1].plot(t, data[c].where(data[c] > 0.05), lw=0.6)
+    ax[1].set_ylabel("|V| at every energized node [pu]")
+    for c in _cols(data, ".P_m"):
+        ax[2].plot(t, data[c], label=c.split(".")[0] + " P_m")
+    for c in _cols(data, ".P_e"):
+        ax[2].plot(t, data[c], ls=":", lw=0.8, label=c.split(".")[0] + " P_e")
+    ax[2].set_ylabel("SG power [pu on S_base]")
+    ax[2].legend(ncol=4, fontsize=7)
+    for c in _cols(data, ".P_IG"):
+        ax[3].plot(t, data[c], label=c.split(".")[0])
+    ax[3].set_ylabel("IG power P_IG [pu on S_base]")
+    ax[3].legend(ncol=4, fontsize=7)
+    ax[3].set_xlabel("time [s]")
+    for a in ax:
+        a.grid(alpha=0.3)
+        for t_op in operations or []:
+            a.axvline(t_op, color="grey", ls="--", lw=0.7)
+    if title:
+        ax[0].set_title(title)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_cases(
+    runs: dict[str, pd.DataFrame], path: str | Path, title: str = "", f0: float = 60.0
+) -> Path:
+    """Compare runs (e.g. cases 1-4): f, |V| at one node, total P_m and total P_IG."""
+    fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    for label, d in runs.items():
+        t = d.index.to_numpy()
+        ax[0].plot(t, d["sup.f_coi"] * f0, label=label)
+        vm = [c for c in d.columns if c.startswith("net.Vmag[")]
+        if vm:
+            ax[1].plot(t, d[vm[0]].where(d[vm[0]] > 0.05), label=f"{label} ({vm[0]})")
+        pm = _cols(d, ".P_m")
+        if pm:
+            ax[2].plot(t, d[pm].sum(axis=1), label=label)
+        pig = _cols(d, ".P_IG")
+        if pig:
+            ax[3].plot(t, d[pig].sum(axis=1), label=label)
+    ax[0].set_ylabel("f [Hz]")
+    ax[1].set_ylabel("|V| (one node) [pu]")
+    ax[2].set_ylabel("sum P_M [pu]")
+    ax[3].set_ylabel("sum P_IG [pu]")
+    ax[3].set_xlabel("time [s]")
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    if title:
+        ax[0].set_title(title)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
