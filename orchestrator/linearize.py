@@ -93,8 +93,14 @@ def linearize(
     model.instantiate()
     try:
         model.setupExperiment(startTime=0.0)
+        types = {v.name: v.type for v in md.modelVariables}
         for name, value in (start or {}).items():
-            model.setReal([vr[name]], [float(value)])
+            if types[name] == "Boolean":
+                model.setBoolean([vr[name]], [bool(value)])
+            elif types[name] == "Integer":
+                model.setInteger([vr[name]], [int(value)])
+            else:
+                model.setReal([vr[name]], [float(value)])
         model.enterInitializationMode()
         model.exitInitializationMode()
         model.newDiscreteStates()
