@@ -52,6 +52,8 @@ __all__ = [
     "microgrid_params",
     "droop_shares",
     "power_flow_dpl",
+    "check_operation",
+    "operation_model",
     "operation_rows",
     "norm_rows",
     "g_prop0_tf",
@@ -212,6 +214,7 @@ def power_flow_dpl(model, before, after, case: int = 2) -> dict:
     from orchestrator import microgrid, network
     from orchestrator.analysis.mgmodel import OperationError, admittance_matrix, load_current
 
+    check_operation(model, before, after)
     try:
         pf0 = microgrid.operating_point(model, tuple(before))
     except RuntimeError as exc:
@@ -261,15 +264,62 @@ def power_flow_dpl(model, before, after, case: int = 2) -> dict:
     return {"dpl": float(sol.x[2 * n]), "residual": res}
 
 
+def check_operation(model, before, after, label: str = "") -> None:
+    """Refuse an operation the analysis cannot take, with a clear message.
+
+    Raises
+    ------
+    OperationError
+        If the operation does not change the switch states, or if after it the DGs are not
+        all in one island (a DG, or a group of DGs, is cut off from the others).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from orchestrator.analysis.mgmodel import OperationError
+
+    before, after = tuple(bool(x) for x in before), tuple(bool(x) for x in after)
+    if before == after:
+        raise OperationError(f"operation {label!r} does not change the topology")
+    from orchestrator import network
+
+    idx = model.node_index()
+    conducting = network._closed_branches(model, after)
+    rows = [idx[b.from_node] for b, c in zip(model.branches, conducting, strict=True) if c]
+    cols = [idx[b.to_node] for b, c in zip(model.branches, conducting, strict=True) if c]
+    n = len(model.nodes)
+    graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    islands: dict[int, list[str]] = {}
+    for d in model.dgs:
+        islands.setdefault(int(labels[idx[d.node]]), []).append(d.name)
+    if len(islands) > 1:
+        main = max(islands.values(), key=len)
+        cut = [name for group in islands.values() if group is not main for name in group]
+        raise OperationError(
+            f"operation {label!r} would island {', '.join(cut)} (cut off from "
+            f"{', '.join(main)}): the DGs must stay in one island"
+        )
+
+
 _OM_CACHE: dict = {}
 
 
-def _operation_model(model, before, after, case, label):
-    from orchestrator.analysis.mgmodel import operation_model
+def operation_model(model, before, after, case: int = 2, label: str = ""):
+    """:func:`orchestrator.analysis.mgmodel.operation_model` after :func:`check_operation`
+    (cached per model, switch states and case).
+
+    Raises
+    ------
+    OperationError
+        No change of topology, a DG islanded, or no power-flow solution before the operation.
+    """
+    from orchestrator.analysis import mgmodel
 
     key = (id(model), tuple(before), tuple(after), case)
     if key not in _OM_CACHE:
-        _OM_CACHE[key] = operation_model(model, before, after, case=case, label=label)
+        check_operation(model, before, after, label)
+        _OM_CACHE[key] = mgmodel.operation_model(model, before, after, case=case, label=label)
     return _OM_CACHE[key]
 
 
@@ -279,7 +329,11 @@ def _short(label: str) -> str:
 
 
 def operation_rows(
-    model=None, only: tuple[str, ...] | None = None, case: int = 2, progress: bool = False
+    model=None,
+    only: tuple[str, ...] | None = None,
+    case: int = 2,
+    progress: bool = False,
+    extras: bool = True,
 ) -> list[dict]:
     """dP_L(inf) of the linear model against the power-flow difference, per operation.
 
@@ -290,6 +344,8 @@ def operation_rows(
         Short labels (``"close TSW4"``) of the operations to take; default all 10.
     case : int
     progress : bool
+    extras : bool
+        Also ffc's ``static_dpl`` and the order-4 reduction error (NaN without).
 
     Returns
     -------
@@ -310,10 +366,10 @@ def operation_rows(
             continue
         t0 = time.time()
         b, a = tops[k - 1].closed, tops[k].closed
-        om = _operation_model(model, b, a, case, label)
+        om = operation_model(model, b, a, case, label)
         lin = om.dpl_inf()
         pf = power_flow_dpl(model, b, a, case)
-        _, red_err = ffc.reduced_p(om, 4)
+        red_err = ffc.reduced_p(om, 4)[1] if extras else float("nan")
         rows.append(
             {
                 "label": label,
@@ -322,7 +378,7 @@ def operation_rows(
                 "dpl_power_flow": pf["dpl"],
                 "abs_diff": lin - pf["dpl"],
                 "rel_diff": (lin - pf["dpl"]) / abs(pf["dpl"]),
-                "dpl_static_ffc": ffc.static_dpl(model, b, a),
+                "dpl_static_ffc": ffc.static_dpl(model, b, a) if extras else float("nan"),
                 "p_reduction_error_order4": red_err,
                 "pf_residual": pf["residual"],
             }
