@@ -91,20 +91,27 @@ def _operating_point(model, states, v_ref, tol) -> network.PowerFlowResult:
     dgs = model.dgs
     share = np.array([d.s_rated_mva for d in dgs])
     share = share / share.sum()
-    pf = network.run_power_flow(model, states, v_set=v_ref)  # P shared, all |V| = v_ref
-    idx = model.node_index()
-    v = np.array([abs(pf.v[idx[d.node]]) for d in dgs])
+    v = np.full(len(dgs), v_ref)
+    # first guess of the total output: the nominal demand of the energized nodes
+    energized = network.energized_nodes(model, states)
+    p_guess = float(sum(n.p0 for n, e in zip(model.nodes, energized, strict=True) if e))
+    # one pandapower net for the whole iteration: only the set points change (building a
+    # net costs far more than solving it)
+    net = network.to_pandapower(
+        model, states, {d.name: (share[k] * p_guess, v[k]) for k, d in enumerate(dgs)}
+    )
 
     def solve(vset, p_total):
-        points = {d.name: (share[k] * p_total, vset[k]) for k, d in enumerate(dgs)}
-        return _dg_outputs_from_voltages(
-            model, states, network.run_power_flow(model, states, points)
-        )
+        net.gen["p_mw"] = share * p_total * model.s_base_mva
+        net.gen["vm_pu"] = vset
+        res = network.solve_pandapower(model, net, distributed_slack=False)
+        return _dg_outputs_from_voltages(model, states, res)
 
     def q_error(res):
         return res.q_dg[1:] - share[1:] * res.q_dg.sum()
 
-    res = solve(v, pf.p_dg.sum())
+    res = solve(v, p_guess)
+    res = solve(v, res.p_dg.sum())
     # dQ/d|V| of the non-reference DGs, once (chord method)
     jac = np.zeros((len(dgs) - 1, len(dgs) - 1))
     e0 = q_error(res)

@@ -1246,17 +1246,33 @@ def run_power_flow(
     RuntimeError
         If pandapower does not converge.
     """
-    import pandapower as pp
-
     net = to_pandapower(
         model, switch_states, dg_setpoints, v_set=v_set, load_scale=load_scale, p_pv=p_pv
     )
+    return solve_pandapower(
+        model, net, distributed_slack=dg_setpoints is None, tolerance_mva=tolerance_mva
+    )
+
+
+def solve_pandapower(
+    model: NetworkModel, net, distributed_slack: bool, tolerance_mva: float = 1e-9
+) -> PowerFlowResult:
+    """Run pandapower on a net built by :func:`to_pandapower` (possibly with changed set
+    points: building the net costs far more than solving it) and read the result.
+
+    Raises
+    ------
+    RuntimeError
+        If pandapower does not converge.
+    """
+    import pandapower as pp
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
             pp.runpp(
                 net,
-                distributed_slack=dg_setpoints is None,
+                distributed_slack=distributed_slack,
                 numba=False,
                 tolerance_mva=tolerance_mva,
                 max_iteration=50,
