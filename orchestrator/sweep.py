@@ -135,7 +135,11 @@ __all__ = [
 ]
 
 #: shorthand field names -> Scenario fields
-SHORTHANDS = {"e": "ffc__error", "dT_d": "communication__delay", "seed": "communication__seed"}
+SHORTHANDS = {
+    "e": "ffc__error",
+    "dT_d": "communication__delay",
+    "seed": "communication__seed",
+}
 
 #: statuses of a finished run (a run with one of these in metrics.json is not run again)
 FINAL_STATUSES = ("ok", "failed")
@@ -150,6 +154,9 @@ DEFAULT_RUNNER = "orchestrator.microgrid:run"
 DEFAULT_CONNECT_TIMEOUT = 10.0
 
 _NESTED = ("communication", "disturbance", "ffc")
+
+#: the ``--help`` text of ``mgcosim sweep``: the module docstring up to its examples
+DESCRIPTION = __doc__.split("\nExamples\n")[0]
 
 
 class SweepError(ValueError):
@@ -174,7 +181,8 @@ class Run:
     scenario : Scenario
         The checked scenario of the run.
     fingerprint : str
-        Hash of the whole scenario (base and fixed changes included).
+        Hash of the whole scenario (base and fixed changes included; not its name and
+        description).
     """
 
     id: str
@@ -248,6 +256,14 @@ def _read_back(scn: Scenario, key: str) -> Any:
 def _hash(obj: Any, n: int = 10) -> str:
     text = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha1(text.encode()).hexdigest()[:n]
+
+
+def _fingerprint(scn: Scenario) -> str:
+    """Hash of what a scenario computes (its name and description left out)."""
+    plain = _plain(scn)
+    plain.pop("name", None)
+    plain.pop("description", None)
+    return _hash(plain, 16)
 
 
 def _label(value: Any) -> str:
@@ -399,7 +415,7 @@ class SweepSpec:
                     f"(id {run_id}); each run is done once"
                 )
             by_id[run_id] = name
-            out.append(Run(run_id, name, fields_, read, scn, _hash(_plain(scn), 16)))
+            out.append(Run(run_id, name, fields_, read, scn, _fingerprint(scn)))
         return out
 
     @classmethod
@@ -658,13 +674,17 @@ class _LocalPool:
                     for fut in finished:
                         task = pending.pop(fut)
                         try:
-                            on_done(task, fut.result())
+                            rec = fut.result()
                         except BrokenProcessPool:
                             broken = True
                             if _attempts(Path(task["run_dir"])) > started[task["id"]]:
                                 suspects.append(task)
                             else:
                                 queue.append(task)
+                            continue
+                        except Exception as exc:  # the task could not be sent or returned
+                            rec = _crashed(task, f"{type(exc).__name__}: {exc}")
+                        on_done(task, rec)
                 if broken:
                     pool.shutdown(wait=True, cancel_futures=True)
                     if queue:
@@ -673,11 +693,14 @@ class _LocalPool:
             for task in suspects:  # each alone: a crash here is the run's own
                 pool = self._pool(1)
                 try:
-                    on_done(task, pool.submit(run_one, task).result())
+                    rec = pool.submit(run_one, task).result()
                 except BrokenProcessPool as exc:
-                    on_done(task, _crashed(task, f"the worker process died running it ({exc})"))
+                    rec = _crashed(task, f"the worker process died running it ({exc})")
+                except Exception as exc:
+                    rec = _crashed(task, f"{type(exc).__name__}: {exc}")
                 finally:
                     pool.shutdown(wait=True)
+                on_done(task, rec)
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
@@ -762,7 +785,16 @@ def _summary_frame(runs: list[Run], records: dict[str, dict]):
             if n not in field_names:
                 field_names.append(n)
     # a field named like a summary column (the scenario's "name") gets a prefix
-    taken = {"id", "name", "status", "steps", "attempt", "error", "wall_time", "sim_wall_time"}
+    taken = {
+        "id",
+        "name",
+        "status",
+        "steps",
+        "attempt",
+        "error",
+        "wall_time",
+        "sim_wall_time",
+    }
     column = {n: (f"field.{n}" if n in taken or n in METRIC_NAMES else n) for n in field_names}
     rows = []
     for r in runs:
@@ -986,7 +1018,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     >>> a.spec, a.out, a.workers, a.scheduler
     ('fig12.toml', 'o', 2, None)
     """
-    parser.add_argument("spec", metavar="SPEC.toml", help="the sweep file (format: pydoc)")
+    parser.add_argument(
+        "spec",
+        metavar="SPEC.toml",
+        help="the sweep file (format: 'python -m pydoc orchestrator.sweep')",
+    )
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder (resumable)")
     parser.add_argument(
         "--workers",
@@ -1009,7 +1045,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         help=f"seconds to wait for the scheduler (default {DEFAULT_CONNECT_TIMEOUT:g})",
     )
     parser.add_argument(
-        "--retry-failed", action="store_true", help="run again the runs recorded as failed"
+        "--retry-failed",
+        action="store_true",
+        help="run again the runs recorded as failed",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=main)
@@ -1041,8 +1079,13 @@ def main(args: argparse.Namespace) -> int:
 
 def cli_sweep(argv: list[str] | None = None) -> int:
     """``mgcosim sweep`` as a standalone command (``python -m orchestrator.sweep``)."""
-    parser = add_arguments(argparse.ArgumentParser(prog="mgcosim sweep", description=__doc__))
-    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser = add_arguments(
+        argparse.ArgumentParser(
+            prog="mgcosim sweep",
+            description=DESCRIPTION,
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+    )
     args = parser.parse_args(argv)
     try:
         return main(args)

@@ -1,0 +1,87 @@
+"""Throughput of the sweep runner: one 40-run sweep on 1 and 2 local workers and on Dask.
+
+Usage::
+
+    MGCOSIM_FMU_DIR=<dir with the FMUs> PYTHONPATH=<repo> python benchmarks/bench_sweep.py \
+        [--runs 40] [--out DIR]
+
+The sweep: the single-event scenario cut to 6.5 s (TSW4 closes at 5 s; decimation 50),
+case 2, with ``communication__seed`` = 1..N (each run a full co-simulation: power flow,
+FMU start-up, 6500 steps, metrics, results written).  The same sweep runs, each time into
+a fresh output folder, on the local process pool with 1 worker, with 2 workers, and on a
+``dask.distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True)``, in
+this one process.  Each figure is wall time from the call of :func:`run_sweep` to its
+return (worker start-up included; cluster start-up not), as runs per minute; the speed-up
+is 2 workers over 1.  The load average before each sweep is printed: the figures are only
+meaningful on an otherwise idle machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+from orchestrator import scenario
+from orchestrator.sweep import SweepSpec, run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def make_spec(n_runs: int) -> SweepSpec:
+    base = scenario.load(ROOT / "scenarios" / "single_event.toml")
+    base = base.with_changes(stop_time=6.5, operations=base.operations[:1], decimation=50)
+    return SweepSpec(base, grid={"seed": list(range(1, n_runs + 1))})
+
+
+def timed(spec: SweepSpec, out: Path, **kw) -> tuple[float, int]:
+    t0 = time.perf_counter()
+    df = run_sweep(spec, out, progress=False, **kw)
+    wall = time.perf_counter() - t0
+    return wall, int((df["status"] == "ok").sum())
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--runs", type=int, default=40, help="runs in the sweep")
+    ap.add_argument("--out", default=None, help="folder for the sweeps' outputs (default: temp)")
+    args = ap.parse_args(argv)
+    spec = make_spec(args.runs)
+    root = Path(args.out or tempfile.mkdtemp(prefix="bench_sweep_"))
+    print(f"{args.runs} runs of single-event 6.5 s; CPUs: {os.cpu_count()}; outputs in {root}")
+    rows = []
+
+    def report(label: str, wall: float, ok: int) -> float:
+        rate = args.runs / wall * 60
+        load = os.getloadavg()[0]
+        rows.append((label, wall, rate))
+        print(
+            f"{label:<28} {wall:7.1f} s  {rate:6.1f} runs/min  ok {ok}/{args.runs}  "
+            f"(load avg before: {load_before:.2f}, after: {load:.2f})",
+            flush=True,
+        )
+        return rate
+
+    load_before = os.getloadavg()[0]
+    r1 = report("local pool, 1 worker", *timed(spec, root / "local1", workers=1))
+    load_before = os.getloadavg()[0]
+    r2 = report("local pool, 2 workers", *timed(spec, root / "local2", workers=2))
+
+    from distributed import LocalCluster
+
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        load_before = os.getloadavg()[0]
+        report(
+            "Dask LocalCluster, 2 workers",
+            *timed(spec, root / "dask2", scheduler=cluster.scheduler_address),
+        )
+    print(f"speed-up, 2 local workers over 1: {r2 / r1:.2f}x (aim: >= 1.7x)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
