@@ -4,3 +4,6 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
 add_subdirectory(fmus)
+# the scenarios ship inside the package (mgcosim reproduce uses them)
+install(DIRECTORY ${CMAKE_SOURCE_DIR}/scenarios/ DESTINATION orchestrator/scenarios
+        FILES_MATCHING PATTERN "*.toml" PATTERN "*.md")

@@ -77,6 +77,36 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _ssp_export(args: argparse.Namespace) -> int:
+    from orchestrator import interop
+
+    print(interop.export_command(args.out, args.scenario, pack=args.pack))
+    return 0
+
+
+def _analyze(args: argparse.Namespace) -> int:
+    from orchestrator.analysis import report
+
+    report.analyze(Path(args.out), quick=args.quick, progress=not args.no_progress)
+    print(f"analysis written to {args.out}")
+    return 0
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from orchestrator import reproduce
+
+    s = reproduce.reproduce(
+        args.out,
+        quick=args.quick,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.no_progress,
+    )
+    print((Path(args.out) / "report.md").read_text())
+    print(f"report written to {Path(args.out) / 'report.md'} ({s['wall_time_s']:.0f} s)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser with every subcommand."""
     p = argparse.ArgumentParser(
@@ -115,6 +145,58 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--stop", type=float, help="override the stop time [s]")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.set_defaults(func=_run)
+
+    from orchestrator import sweep
+
+    sw = sub.add_parser(
+        "sweep",
+        help="run many scenarios (a grid or a list of runs) on a process pool or Dask",
+        description="Run a sweep file (format: python -m pydoc orchestrator.sweep); "
+        "resumable: a sweep started again skips the runs it finished.",
+    )
+    sweep.add_arguments(sw)
+
+    sp = sub.add_parser("ssp", help="the microgrid as an SSP 1.0 system")
+    ssub = sp.add_subparsers(dest="ssp_command", metavar="ACTION")
+    se = ssub.add_parser(
+        "export",
+        help="write SystemStructure.ssd, the FMUs under resources/ and events.json to OUT",
+    )
+    se.add_argument("out", metavar="OUT")
+    se.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: post-fault)")
+    se.add_argument("--pack", action="store_true", help="also write OUT.ssp")
+    se.set_defaults(func=_ssp_export)
+    sp.set_defaults(func=lambda a: (sp.print_help(), 0)[1])
+
+    an = sub.add_parser(
+        "analyze",
+        help="analytical model and small-signal analysis: Table I, Figs. 3-5, dP_L table",
+    )
+    an.add_argument("--out", required=True, metavar="DIR")
+    an.add_argument("--quick", action="store_true", help="shorter co-simulations")
+    an.add_argument("--no-progress", action="store_true")
+    an.set_defaults(func=_analyze)
+
+    rp = sub.add_parser(
+        "reproduce",
+        help="every study of the paper and a report beside the paper's values",
+        description="Runs the single-event study (Table V, Fig. 9), the restoration "
+        "scenario (Table VI, Fig. 11), Fig. 8, the robustness sweep (Fig. 12) and the "
+        "analysis (Table I, Figs. 3-5), and writes OUT/report.md with the data behind it.",
+    )
+    rp.add_argument(
+        "--out",
+        default="mgcosim-report",
+        metavar="DIR",
+        help="output folder (default: mgcosim-report)",
+    )
+    rp.add_argument(
+        "--quick", action="store_true", help="reduced studies that finish in minutes on 2 cores"
+    )
+    rp.add_argument("--workers", type=int, metavar="N", help="local worker processes")
+    rp.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler for the sweep")
+    rp.add_argument("--no-progress", action="store_true")
+    rp.set_defaults(func=_reproduce)
     return p
 
 
