@@ -59,6 +59,10 @@ __all__ = [
     "g_prop0_tf",
     "load_model_study",
     "analyze",
+    "summary",
+    "table_i_notes",
+    "table_i_markdown",
+    "tsw4_run",
 ]
 
 #: the frequency band [rad/s] of the band-average interpretation of Table I
@@ -626,6 +630,51 @@ def table_i_markdown(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
+def table_i_notes(rows: list[dict]) -> list[str]:
+    """One sentence per difference between our Table I analog and the paper's (numbers filled
+    in from ``rows``, the output of :func:`norm_rows`)."""
+    paper = ag.PAPER_TABLE_I
+    by = {(r["reading"], r["system"], r.get("delay_s")): r for r in rows}
+    conv = by[("paper", "G_conv", None)]
+    dmax = next(r for r in rows if r["reading"] == "paper" and r["system"] == "dT_d_max")
+    notes = [
+        f"G_conv, Hinf: ours {conv['Hinf']:.3g} against {paper['G_conv']['Hinf']:.3g}, the peak "
+        "of (25) with the Table II values read literally (one SG with M, D, m, one IG with n, K, "
+        "T_E, T_f, alpha = 0.6, beta = 0.4, gamma = 1); the paper does not list every value of "
+        "its aggregate, so which one differs cannot be told from the paper.",
+        f"G_conv, H2: ours {conv['H2']:.3g} against {paper['G_conv']['H2']:.3g}; our band mean "
+        f"|G| over 0.01-10 rad/s is {conv['band_mean']:.3g}: the paper's value is neither, "
+        "which fits its text calling the rows 'average and peak values' rather than norms.",
+    ]
+    for d in DELAYS:
+        r = by[("paper", "G_prop", d)]
+        pp = paper[d]
+        where = "above 10 rad/s" if r["Hinf"] > 1.001 * r["band_peak"] else "inside 0.01-10 rad/s"
+        notes.append(
+            f"G_prop, dT_d = {d:g} s: true H2 {r['H2']:.3g} (paper {pp['H2']:.2g}) is dominated "
+            "by high frequencies, where |G_prop| -> |G_conv| above 1/T_H and the FFC does "
+            f"nothing; the band mean {r['band_mean']:.2g} is of the paper's order "
+            f"({r['band_mean'] / pp['H2']:.2g} x); true Hinf {r['Hinf']:.3g} (peak {where}) "
+            f"against {pp['Hinf']:.2g}, band peak {r['band_peak']:.2g}."
+        )
+    notes.append(
+        f"dT_d,max: ours {dmax['delay_s']:.3f} s against {paper['dT_d_max']:.3f} s; our "
+        f"||G_conv||_inf is {conv['Hinf'] / paper['G_conv']['Hinf']:.2f} x the paper's, so "
+        "G_prop may grow with the delay for longer before it reaches it (the paper's own "
+        "table has ||G_prop(0.5 s)||_inf = ||G_conv||_inf = 0.059, consistent with 0.504 s)."
+    )
+    mg = by[("microgrid", "G_conv", None)]
+    mgd = next(r for r in rows if r["reading"] == "microgrid" and r["system"] == "dT_d_max")
+    notes.append(
+        "Microgrid reading (no paper counterpart): the SGs' ratings sum to less than S_base "
+        "and the IGs' too, so M, D and the droop and IRE gains on S_base are smaller than in "
+        f"the paper reading: ||G_conv||_inf is {mg['Hinf']:.3g} "
+        f"({mg['Hinf'] / conv['Hinf']:.2f} x), every norm is larger, and dT_d,max is "
+        f"{mgd['delay_s']:.3f} s."
+    )
+    return notes
+
+
 def _json_safe(x):
     if isinstance(x, dict):
         return {str(k): _json_safe(v) for k, v in x.items()}
@@ -671,6 +720,8 @@ def analyze(out: Path, quick: bool = False, progress: bool = True) -> dict:
         "# Table I analog\n\nTrue norms on the whole frequency axis; the band columns are an "
         "interpretation of the paper's 'average and peak values of |Delta f/Delta P_L|'.\n\n"
         + table_md
+        + "\n\nDifferences from the paper:\n\n"
+        + "\n".join(f"- {n}" for n in table_i_notes(norms))
         + "\n"
     )
     _say(progress, "figures ...")
@@ -689,6 +740,7 @@ def analyze(out: Path, quick: bool = False, progress: bool = True) -> dict:
             for k, p in readings.items()
         },
         "table_i": norms,
+        "table_i_notes": table_i_notes(norms),
         "paper_table_i": {str(k): v for k, v in ag.PAPER_TABLE_I.items()},
         "dpl_operations": ops,
         "load_models": loads,
@@ -704,6 +756,9 @@ def analyze(out: Path, quick: bool = False, progress: bool = True) -> dict:
 def summary(result: dict) -> str:
     """The printed summary: Table I analog, dP_L per operation, load-model ranking."""
     lines = ["", "Table I analog (Delta f / Delta P_L, pu/pu)", table_i_markdown(result["table_i"])]
+    lines.append("Differences from the paper:")
+    lines += [f"- {n}" for n in result["table_i_notes"]]
+    lines.append("")
     lines.append("dP_L(inf) per switch operation [pu on S_base]")
     lines.append(
         _md_table(
@@ -741,10 +796,10 @@ def summary(result: dict) -> str:
                     _fmt(r["rank"], "d") if r["rank"] else "-",
                     r["case"],
                     r["load_model"],
-                    _fmt(r["df_pk_hz"], ".4f"),
-                    _fmt(r["df_rms_hz"], ".4f"),
-                    _fmt(r["cut_df_pk_pct"], ".1f") + " %",
-                    _fmt(r["cut_df_rms_pct"], ".1f") + " %",
+                    _fmt(r["df_pk_hz"], ".5f"),
+                    _fmt(r["df_rms_hz"], ".5f"),
+                    _fmt(r["cut_df_pk_pct"], ".2f") + " %",
+                    _fmt(r["cut_df_rms_pct"], ".2f") + " %",
                     r["window"],
                 ]
                 for r in result["load_models"]
