@@ -67,6 +67,7 @@ from orchestrator.master import Component, Connection, Event, Master
 
 __all__ = [
     "export_ssp",
+    "export_command",
     "load_ssp",
     "read_events",
     "write_events",
@@ -204,6 +205,37 @@ def export_ssp(scn, out: str | os.PathLike, pack: bool = False, system=None) -> 
     if pack:
         return ssp.pack_ssp(out, out.with_name(out.name + ".ssp"))
     return ssd
+
+
+def export_command(
+    out: str | os.PathLike, scenario_file: str | os.PathLike | None = None, pack: bool = False
+) -> Path:
+    """What ``mgcosim ssp export OUT [--scenario FILE] [--pack]`` does.
+
+    Parameters
+    ----------
+    out : path-like
+        Destination folder (created if missing).
+    scenario_file : path-like, optional
+        Scenario TOML; by default the test microgrid as the faults left it (case 2, no
+        switch operations).
+    pack : bool
+        Also write ``OUT.ssp``.
+
+    Returns
+    -------
+    Path
+        The ``.ssp`` archive if ``pack``, else ``OUT/SystemStructure.ssd``.
+
+    Raises
+    ------
+    ScenarioError
+        For a bad scenario file (a ValueError: the CLI prints it as one line).
+    """
+    from orchestrator import scenario
+
+    scn = scenario.load(scenario_file) if scenario_file else scenario.Scenario(name="microgrid")
+    return export_ssp(scn, out, pack=pack)
 
 
 def load_ssp(path: str | os.PathLike) -> tuple[list[Component], list[Connection], float | None]:

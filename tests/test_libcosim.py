@@ -73,8 +73,12 @@ def test_export_writes_every_component_parameter_and_connection(study, exported)
     net = next(c for c in comps if c.name == "net")
     states = [net.start[f"sw[{k + 1}]"] for k in range(len(system.switch_states))]
     assert states == list(system.switch_states)
+
     # events are not SSP: they are in events.json
-    assert interop.read_events(out) == system.events
+    def fields(events):
+        return [(e.time, e.component, e.variable, e.value) for e in events]
+
+    assert fields(interop.read_events(out)) == fields(system.events)
     assert [(e.time, e.variable, e.value) for e in interop.read_events(out)] == [
         (5.0, "sw[11]", True),
         (15.0, "sw[1]", False),
@@ -95,6 +99,19 @@ def test_packed_ssp_holds_the_same_system(study, exported, tmp_path):
     assert [(c.name, c.start) for c in comps] == [(c.name, c.start) for c in system.components]
     assert [_key(c) for c in conns] == [_key(c) for c in system.connections]
     assert all(c.fmu.is_file() for c in comps)
+    # libcosim opens the archive itself
+    lc = interop.run_libcosim(packed, 0.002, step)
+    assert np.isfinite(lc["sup.f_coi"].iloc[1:]).all()
+
+
+def test_export_command_defaults_to_the_microgrid_after_the_faults(tmp_path):
+    """What ``mgcosim ssp export OUT`` writes without a scenario: no events."""
+    ssd = interop.export_command(tmp_path / "mg")
+    assert ssd == tmp_path / "mg" / "SystemStructure.ssd"
+    comps, conns, step = interop.load_ssp(ssd)
+    assert len(comps) == 10 and len(conns) == 44 and step == 1e-3
+    assert interop.read_events(tmp_path / "mg") == []
+    assert ET.parse(ssd).getroot().get("name") == "microgrid"
 
 
 def test_delays_round_trip_as_annotations_that_libcosim_ignores(study, tmp_path):
@@ -193,6 +210,24 @@ def test_bad_connection_is_a_clear_error(exported, tmp_path):
     with pytest.raises(ValueError, match="no component named 'nett'"):
         ssp.read_ssd(tmp_path)
     with pytest.raises(RuntimeError, match="libcosim could not load"):
+        interop.run_libcosim(tmp_path, 0.01, 1e-3)
+
+
+def test_unknown_connector_is_a_clear_error(exported, tmp_path):
+    """A connection to a connector the component does not have: named by every reader.
+
+    (ssp.read_ssd does not check connector names yet; our master then refuses the run.)
+    """
+    out, _ = exported
+    text = (out / "SystemStructure.ssd").read_text()
+    bad = text.replace('endConnector="I_re[1]"', 'endConnector="I_rx[1]"', 1)
+    assert bad != text
+    (tmp_path / "resources").symlink_to(out / "resources")
+    (tmp_path / "SystemStructure.ssd").write_text(bad)
+    with pytest.raises(ValueError, match=r"'I_rx\[1\]'"):
+        comps, conns, step = interop.load_ssp(tmp_path)
+        interop.run_master(comps, conns, step, 0.01)
+    with pytest.raises(RuntimeError, match=r"No connector named: 'I_rx\[1\]'"):
         interop.run_libcosim(tmp_path, 0.01, 1e-3)
 
 
