@@ -38,7 +38,8 @@ Read off every FMI call and value libcosim 0.11 (libcosimpy 0.0.6) makes on this
   override the manipulator applies at this step (``step_commencing``), then
   ``fmi2DoStep(t_k, t_{k+1} - t_k)``; outputs are read and transferred after all steps.
   Time is an integer count of nanoseconds: ``t_k = k h`` correctly rounded (``1.001``, not
-  ``1000 * 0.001 + 0.001``), and the step size passed is the difference of two such points.
+  ``1001 * 0.001 = 1.0010000000000001``), and the step size passed is the difference of two
+  such points.
 * our Jacobi ordering at t_k reads every link source, sets every input and steps: the same
   transfers.  For bitwise agreement the master (a) puts its grid on the same nanosecond
   clock and (b) sets an external event at t together with the inputs, after the link
