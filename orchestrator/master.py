@@ -504,6 +504,8 @@ class Master:
                 for n, names in reads.items()
                 if any((n, v) in linked for v in names)
             ]
+            # external events are set here, with the inputs (after the link sources are read)
+            self._events_at = len(plan)
             plan += [
                 _Set(self.units[n], items, self.bus_view) for n, items in sources.items() if items
             ]
@@ -513,6 +515,7 @@ class Master:
                 if any((n, v) not in linked for v in names)
             ]
         else:
+            self._events_at = 0  # events first: feedthrough outputs are read after them
             plan = self._feedthrough_plan(reads, sources, index, make_get)
         self.plan = plan
 
@@ -579,7 +582,14 @@ class Master:
 
     def _time_grid(self, t0: float, t1: float, events: Iterable[Event]) -> np.ndarray:
         n = int(math.floor((t1 - t0) / self.step + 1e-9))
-        grid = t0 + self.step * np.arange(n + 1)
+        # t0 + k h on an integer-nanosecond clock when h and t0 are whole nanoseconds (as
+        # libcosim's): every point is the double nearest the exact time, not an
+        # accumulated product, so k h and the step sizes are those of other masters
+        h_ns, t0_ns = self.step * 1e9, t0 * 1e9
+        if abs(h_ns - round(h_ns)) <= 1e-6 * h_ns and abs(t0_ns - round(t0_ns)) <= 1e-6:
+            grid = (round(t0_ns) + round(h_ns) * np.arange(n + 1, dtype=np.int64)) / 1e9
+        else:
+            grid = t0 + self.step * np.arange(n + 1)
         if grid[-1] < t1 - 1e-9 * self.step:
             grid = np.append(grid, t1)
         extra = [e.time for e in events if t0 < e.time < t1]
@@ -653,8 +663,7 @@ class Master:
             units = list(self.units.values())
             for k in range(len(grid) - 1):
                 t, t_next = grid[k], grid[k + 1]
-                self._apply_events(ev, t)
-                self._evaluate(t)
+                self._evaluate(t, ev)
                 if k % self.decimation == 0:
                     times[rec] = t
                     rows[rec] = self.bus_view[self.record_idx]
@@ -668,8 +677,7 @@ class Master:
                 if bar is not None and k % 1000 == 0:
                     bar.update(min(1000, len(grid) - 1 - bar.n))
             t = grid[-1]
-            self._apply_events(ev, t)
-            self._evaluate(t)
+            self._evaluate(t, ev)
             if (len(grid) - 1) % self.decimation == 0:
                 times[rec] = t
                 rows[rec] = self.bus_view[self.record_idx]
@@ -700,9 +708,20 @@ class Master:
             else:
                 self.units[e.component].set_value(e.variable, e.value, t)
 
-    def _evaluate(self, t: float) -> None:
-        """Bring every input up to date at communication point t."""
-        for action in self.plan:
+    def _evaluate(self, t: float, ev: deque | None = None) -> None:
+        """Bring every input up to date at communication point t.
+
+        The events due at t (from ``ev``) are set before any output is read in the
+        feedthrough ordering, and together with the inputs, after the link sources are
+        read, in the Jacobi ordering: a Jacobi step from t sees outputs at t as they were
+        before the event (as libcosim's override manipulator does).
+        """
+        plan, split = self.plan, self._events_at
+        for action in plan[:split]:
+            action(t)
+        if ev is not None:
+            self._apply_events(ev, t)
+        for action in plan[split:]:
             action(t)
 
 

@@ -220,7 +220,11 @@ def from_ssd(text: str, base: Path | None = None) -> SspSystem:
     if system is None:
         raise ValueError("SystemStructure.ssd has no ssd:System")
     comps = []
+    connectors: dict[str, set[str]] = {}
     for el in system.findall("ssd:Elements/ssd:Component", NS):
+        connectors[el.get("name")] = {
+            c.get("name") for c in el.findall("ssd:Connectors/ssd:Connector", NS)
+        }
         source = el.get("source")
         if not source:
             raise ValueError(f"component {el.get('name')!r} has no source")
@@ -243,6 +247,11 @@ def from_ssd(text: str, base: Path | None = None) -> SspSystem:
         for k in ("startElement", "endElement"):
             if a[k] not in names:
                 raise ValueError(f"connection {a}: no component named {a[k]!r}")
+        for el_key, c_key in (("startElement", "startConnector"), ("endElement", "endConnector")):
+            if a[c_key] not in connectors[a[el_key]]:
+                raise ValueError(
+                    f"connection {a}: component {a[el_key]!r} has no connector {a[c_key]!r}"
+                )
         link = LinkModel()
         for ann in el.findall("ssd:Annotations/ssc:Annotation", NS):
             if ann.get("type") == LINK_ANNOTATION:
