@@ -104,7 +104,7 @@ def _robustness(out: Path, quick: bool, workers, scheduler, progress) -> tuple[p
         base = _scenario("restoration")
         e_values = [round(x, 2) for x in np.linspace(-0.8, 0.8, 9)]
         d_values = [round(x, 2) for x in np.linspace(0.0, 0.5, 11)]
-    grid = sweep.SweepSpec(base, set={"case": 1}, grid={"e": e_values, "dT_d": d_values})
+    grid = sweep.SweepSpec(base, fixed={"case": 1}, grid={"e": e_values, "dT_d": d_values})
     df = sweep.run_sweep(
         grid, out / "case1", workers=workers, scheduler=scheduler, progress=progress
     )
