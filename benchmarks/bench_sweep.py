@@ -12,8 +12,10 @@ a fresh output folder, on the local process pool with 1 worker, with 2 workers, 
 ``dask.distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True)``, in
 this one process.  Each figure is wall time from the call of :func:`run_sweep` to its
 return (worker start-up included; cluster start-up not), as runs per minute; the speed-up
-is 2 workers over 1.  The load average before each sweep is printed: the figures are only
-meaningful on an otherwise idle machine.
+is 2 workers over 1.  Beside it: the mean wall and CPU time of a run (in its worker) and
+the CPU share the workers got (the runs' CPU time over wall time x workers; 100% = each
+worker had a core to itself), with the load average before and after each sweep: on a
+machine that other jobs also load, the share says how much of a shortfall they cause.
 """
 
 from __future__ import annotations
@@ -36,11 +38,10 @@ def make_spec(n_runs: int) -> SweepSpec:
     return SweepSpec(base, grid={"seed": list(range(1, n_runs + 1))})
 
 
-def timed(spec: SweepSpec, out: Path, **kw) -> tuple[float, int]:
+def timed(spec: SweepSpec, out: Path, **kw):
     t0 = time.perf_counter()
     df = run_sweep(spec, out, progress=False, **kw)
-    wall = time.perf_counter() - t0
-    return wall, int((df["status"] == "ok").sum())
+    return time.perf_counter() - t0, df
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -51,33 +52,36 @@ def main(argv: list[str] | None = None) -> int:
     spec = make_spec(args.runs)
     root = Path(args.out or tempfile.mkdtemp(prefix="bench_sweep_"))
     print(f"{args.runs} runs of single-event 6.5 s; CPUs: {os.cpu_count()}; outputs in {root}")
-    rows = []
 
-    def report(label: str, wall: float, ok: int) -> float:
-        rate = args.runs / wall * 60
+    def report(label: str, n_workers: int, run) -> float:
+        load_before = os.getloadavg()[0]
+        wall, df = run()
         load = os.getloadavg()[0]
-        rows.append((label, wall, rate))
+        rate = args.runs / wall * 60
+        ok = int((df["status"] == "ok").sum())
+        cpu = float(df["cpu_time"].sum())
         print(
-            f"{label:<28} {wall:7.1f} s  {rate:6.1f} runs/min  ok {ok}/{args.runs}  "
-            f"(load avg before: {load_before:.2f}, after: {load:.2f})",
+            f"{label:<28} {wall:6.1f} s {rate:6.1f} runs/min  ok {ok}/{args.runs}  "
+            f"run: {df['wall_time'].mean():.2f} s wall, {cpu / len(df):.2f} s CPU  "
+            f"CPU share: {cpu / (wall * n_workers):.0%}  "
+            f"(load avg {load_before:.2f} -> {load:.2f})",
             flush=True,
         )
         return rate
 
-    load_before = os.getloadavg()[0]
-    r1 = report("local pool, 1 worker", *timed(spec, root / "local1", workers=1))
-    load_before = os.getloadavg()[0]
-    r2 = report("local pool, 2 workers", *timed(spec, root / "local2", workers=2))
+    r1 = report("local pool, 1 worker", 1, lambda: timed(spec, root / "local1", workers=1))
+    r2 = report("local pool, 2 workers", 2, lambda: timed(spec, root / "local2", workers=2))
 
     from distributed import LocalCluster
 
     with LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
     ) as cluster:
-        load_before = os.getloadavg()[0]
+        address = cluster.scheduler_address
         report(
             "Dask LocalCluster, 2 workers",
-            *timed(spec, root / "dask2", scheduler=cluster.scheduler_address),
+            2,
+            lambda: timed(spec, root / "dask2", scheduler=address),
         )
     print(f"speed-up, 2 local workers over 1: {r2 / r1:.2f}x (aim: >= 1.7x)")
     return 0

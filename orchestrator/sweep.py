@@ -60,7 +60,7 @@ Output
     OUT/runs/<id>/results.parquet           the recorded signals (partial if the run failed)
     OUT/runs/<id>/metrics.json              status ("ok" or "failed"), the metrics of
                                             orchestrator.metrics.compute, the run's fields,
-                                            wall time, attempt number; written LAST
+                                            wall and CPU time, attempt number; written LAST
     OUT/runs/<id>/error.json                only for a failed run: what failed
     OUT/runs/<id>/attempts.log              one line per start of the run
 
@@ -542,7 +542,7 @@ def run_one(task: dict) -> dict:
     """
     from orchestrator import metrics as _metrics
 
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     run_dir = Path(task["run_dir"])
     run_dir.mkdir(parents=True, exist_ok=True)
     for stale in ("results.parquet", "error.json"):  # of an attempt killed half-way
@@ -560,6 +560,7 @@ def run_one(task: dict) -> dict:
         "fields": task["fields"],
         "metrics": dict.fromkeys(METRIC_NAMES),
         "wall_time": None,
+        "cpu_time": None,
         "sim_wall_time": None,
         "steps": None,
         "error": None,
@@ -590,6 +591,7 @@ def run_one(task: dict) -> dict:
         }
         _write_json_atomic(run_dir / "error.json", _finite(record["error"]))
     record["wall_time"] = time.perf_counter() - t0
+    record["cpu_time"] = time.process_time() - cpu0
     record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     _write_json_atomic(run_dir / "metrics.json", record)
     record["error"] = _short_error(record["error"])
@@ -761,6 +763,7 @@ def _crashed(task: dict, message: str) -> dict:
         "fields": task["fields"],
         "metrics": dict.fromkeys(METRIC_NAMES),
         "wall_time": None,
+        "cpu_time": None,
         "sim_wall_time": None,
         "steps": None,
         "error": err,
@@ -793,6 +796,7 @@ def _summary_frame(runs: list[Run], records: dict[str, dict]):
         "attempt",
         "error",
         "wall_time",
+        "cpu_time",
         "sim_wall_time",
     }
     column = {n: (f"field.{n}" if n in taken or n in METRIC_NAMES else n) for n in field_names}
@@ -808,7 +812,7 @@ def _summary_frame(runs: list[Run], records: dict[str, dict]):
         for k in METRIC_NAMES:
             v = m.get(k)
             row[k] = float("nan") if v is None else float(v)
-        for k in ("wall_time", "sim_wall_time"):
+        for k in ("wall_time", "cpu_time", "sim_wall_time"):
             v = (rec or {}).get(k)
             row[k] = float("nan") if v is None else float(v)
         row["steps"] = (rec or {}).get("steps")
