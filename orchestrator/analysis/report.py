@@ -640,8 +640,9 @@ def table_i_notes(rows: list[dict]) -> list[str]:
     notes = [
         f"G_conv, Hinf: ours {conv['Hinf']:.3g} against {paper['G_conv']['Hinf']:.3g}, the peak "
         "of (25) with the Table II values read literally (one SG with M, D, m, one IG with n, K, "
-        "T_E, T_f, alpha = 0.6, beta = 0.4, gamma = 1); the paper does not list every value of "
-        "its aggregate, so which one differs cannot be told from the paper.",
+        "T_E, T_f, alpha = 0.6, beta = 0.4, gamma = 1); the paper does not say how its "
+        "one-SG/one-IG aggregate was formed (base, totals), so which value differs cannot be "
+        "told from the paper.",
         f"G_conv, H2: ours {conv['H2']:.3g} against {paper['G_conv']['H2']:.3g}; our band mean "
         f"|G| over 0.01-10 rad/s is {conv['band_mean']:.3g}: the paper's value is neither, "
         "which fits its text calling the rows 'average and peak values' rather than norms.",
