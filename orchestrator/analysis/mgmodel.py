@@ -38,6 +38,7 @@ __all__ = [
     "load_jacobian",
     "to_real",
     "OperationError",
+    "check_operation",
 ]
 
 
@@ -183,6 +184,40 @@ class OperationModel:
         return control.ss(self.A_MG, b, self.coi.reshape(1, -1), 0.0)
 
 
+def check_operation(model, before, after, label: str = "") -> None:
+    """Refuse an operation the analysis cannot take, with a clear message.
+
+    Raises
+    ------
+    OperationError
+        If the operation does not change the switch states, or if after it the DGs are not
+        all in one island (a DG, or a group of DGs, is cut off from the others).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    before, after = tuple(bool(x) for x in before), tuple(bool(x) for x in after)
+    if before == after:
+        raise OperationError(f"operation {label!r} does not change the topology")
+    idx = model.node_index()
+    conducting = network._closed_branches(model, after)
+    rows = [idx[b.from_node] for b, c in zip(model.branches, conducting, strict=True) if c]
+    cols = [idx[b.to_node] for b, c in zip(model.branches, conducting, strict=True) if c]
+    n = len(model.nodes)
+    graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    islands: dict[int, list[str]] = {}
+    for d in model.dgs:
+        islands.setdefault(int(labels[idx[d.node]]), []).append(d.name)
+    if len(islands) > 1:
+        main = max(islands.values(), key=len)
+        cut = [name for group in islands.values() if group is not main for name in group]
+        raise OperationError(
+            f"operation {label!r} would island {', '.join(cut)} (cut off from "
+            f"{', '.join(main)}): the DGs must stay in one island"
+        )
+
+
 def operation_model(
     model: network.NetworkModel,
     before,
@@ -200,14 +235,9 @@ def operation_model(
     from orchestrator import microgrid
 
     before, after = tuple(bool(x) for x in before), tuple(bool(x) for x in after)
-    if before == after:
-        raise OperationError(f"operation {label!r} does not change the topology")
+    check_operation(model, before, after, label)
     en_b = network.energized_nodes(model, before)
     en_a = network.energized_nodes(model, after)
-    idx = model.node_index()
-    for d in model.dgs:
-        if not en_a[idx[d.node]]:
-            raise OperationError(f"operation {label!r} would island or de-energize {d.name}")
     try:
         pf = microgrid.operating_point(model, before)
     except RuntimeError as exc:

@@ -44,6 +44,7 @@ import numpy as np
 from scipy import optimize
 
 from orchestrator.analysis import aggregate as ag
+from orchestrator.analysis.mgmodel import check_operation
 
 __all__ = [
     "BAND",
@@ -266,44 +267,6 @@ def power_flow_dpl(model, before, after, case: int = 2) -> dict:
             f"no power-flow solution after the operation (residual {res:.1e}): {sol.message}"
         )
     return {"dpl": float(sol.x[2 * n]), "residual": res}
-
-
-def check_operation(model, before, after, label: str = "") -> None:
-    """Refuse an operation the analysis cannot take, with a clear message.
-
-    Raises
-    ------
-    OperationError
-        If the operation does not change the switch states, or if after it the DGs are not
-        all in one island (a DG, or a group of DGs, is cut off from the others).
-    """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    from orchestrator.analysis.mgmodel import OperationError
-
-    before, after = tuple(bool(x) for x in before), tuple(bool(x) for x in after)
-    if before == after:
-        raise OperationError(f"operation {label!r} does not change the topology")
-    from orchestrator import network
-
-    idx = model.node_index()
-    conducting = network._closed_branches(model, after)
-    rows = [idx[b.from_node] for b, c in zip(model.branches, conducting, strict=True) if c]
-    cols = [idx[b.to_node] for b, c in zip(model.branches, conducting, strict=True) if c]
-    n = len(model.nodes)
-    graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-    _, labels = connected_components(graph, directed=False)
-    islands: dict[int, list[str]] = {}
-    for d in model.dgs:
-        islands.setdefault(int(labels[idx[d.node]]), []).append(d.name)
-    if len(islands) > 1:
-        main = max(islands.values(), key=len)
-        cut = [name for group in islands.values() if group is not main for name in group]
-        raise OperationError(
-            f"operation {label!r} would island {', '.join(cut)} (cut off from "
-            f"{', '.join(main)}): the DGs must stay in one island"
-        )
 
 
 _OM_CACHE: dict = {}
