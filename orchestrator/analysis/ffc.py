@@ -157,21 +157,12 @@ def operation_states(model, start, operations):
     return out
 
 
-def static_dpl(model, before, after) -> float:
-    """Delta P_L (loads plus losses) from the power flows before and after the operation
-    (the DGs hold the voltages of the flow before; generation shared by rating)."""
-    from orchestrator import microgrid
+def static_dpl(model, before, after, case: int = 2) -> float:
+    """Delta P_L (loads plus losses) from the power flows before and after the operation,
+    with the DG controls of the model (:func:`orchestrator.analysis.report.power_flow_dpl`)."""
+    from orchestrator.analysis.report import power_flow_dpl
 
-    pf0 = microgrid.operating_point(model, before)
-    idx = model.node_index()
-    share = np.array([d.s_rated_mva for d in model.dgs])
-    share /= share.sum()
-    total = pf0.p_dg.sum()
-    for _ in range(4):
-        pts = {d.name: (share[k] * total, abs(pf0.v[idx[d.node]])) for k, d in enumerate(model.dgs)}
-        pf1 = network.run_power_flow(model, after, pts)
-        total = pf1.p_load + pf1.p_loss
-    return float(total - (pf0.p_load + pf0.p_loss))
+    return float(power_flow_dpl(model, before, after, case)["dpl"])
 
 
 def nominal_dpl(model, before, after) -> float:
