@@ -659,7 +659,13 @@ class Master:
             if self.progress:
                 from tqdm import tqdm
 
-                bar = tqdm(total=len(grid) - 1, unit="step", desc="co-simulation", leave=False)
+                bar = tqdm(
+                    total=len(grid) - 1,
+                    unit="step",
+                    desc="co-simulation",
+                    leave=False,
+                    disable=None,
+                )  # no bar when stderr is not a terminal
             units = list(self.units.values())
             for k in range(len(grid) - 1):
                 t, t_next = grid[k], grid[k + 1]

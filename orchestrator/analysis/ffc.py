@@ -192,7 +192,7 @@ def _design_cached(before, after, case, load_model, order, error, label) -> FfcD
         return design(p, error, label, load_model, err)
     if load_model == "static":
         return design(
-            control.tf([static_dpl(model, before, after)], [1.0]), error, label, load_model
+            control.tf([static_dpl(model, before, after, case)], [1.0]), error, label, load_model
         )
     if load_model == "nominal":
         return design(
