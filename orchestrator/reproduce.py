@@ -27,17 +27,7 @@ import pandas as pd
 
 from orchestrator import metrics, plots, runner, scenario
 
-__all__ = ["PAPER_TABLE_V", "PAPER_TABLE_VI", "reproduce", "SCENARIO_DIR"]
-
-#: the scenarios shipped with the package (installed from ``scenarios/`` of the source tree)
-SCENARIO_DIR = next(
-    (
-        p
-        for p in (Path(__file__).parent / "scenarios", Path(__file__).parents[1] / "scenarios")
-        if p.is_dir()
-    ),
-    Path(__file__).parent / "scenarios",
-)
+__all__ = ["PAPER_TABLE_V", "PAPER_TABLE_VI", "reproduce"]
 
 PAPER_TABLE_V = {
     1: {"df_pk": 0.11, "df_rms": 0.02, "dT_set": 2.89},
@@ -54,7 +44,7 @@ PAPER_TABLE_VI = {
 
 
 def _scenario(name: str) -> scenario.Scenario:
-    return scenario.load(SCENARIO_DIR / f"{name}.toml")
+    return scenario.shipped(name)
 
 
 def _cases(base: scenario.Scenario, out: Path, progress: bool) -> tuple[pd.DataFrame, dict]:

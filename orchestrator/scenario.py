@@ -26,10 +26,36 @@ from typing import Any
 
 import tomllib
 
-__all__ = ["Scenario", "Operation", "Link", "Disturbance", "FfcDesign", "ScenarioError", "load"]
+__all__ = [
+    "SCENARIO_DIR",
+    "shipped",
+    "Scenario",
+    "Operation",
+    "Link",
+    "Disturbance",
+    "FfcDesign",
+    "ScenarioError",
+    "load",
+]
 
 #: the default communication step (the convergence study in docs/convergence.md)
 DEFAULT_STEP = 1e-3
+
+#: the scenarios shipped with the package (installed from ``scenarios/`` of the source
+#: tree; in a source checkout, that folder itself)
+SCENARIO_DIR = next(
+    (
+        p
+        for p in (Path(__file__).parent / "scenarios", Path(__file__).parents[1] / "scenarios")
+        if p.is_dir()
+    ),
+    Path(__file__).parent / "scenarios",
+)
+
+
+def shipped(name: str) -> Scenario:
+    """A scenario shipped with the package by name (``single_event``, ``restoration``, ...)."""
+    return load(SCENARIO_DIR / f"{name}.toml")
 
 
 class ScenarioError(ValueError):

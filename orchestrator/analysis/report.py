@@ -363,8 +363,7 @@ _RUN_CACHE: dict = {}
 def _single_event(quick: bool):
     from orchestrator import scenario
 
-    path = Path(__file__).resolve().parents[2] / "scenarios" / "single_event.toml"
-    scn = scenario.load(path)
+    scn = scenario.shipped("single_event")
     if quick:  # TSW4 only, stopped at 12 s
         return scn.with_changes(stop_time=12.0, operations=scn.operations[:1]), (5.0, 12.0)
     t_op = scn.operations[0].time
