@@ -340,6 +340,7 @@ def render_xml(model: Model) -> str:
         "  <CoSimulation",
         f'    modelIdentifier="{model.name}"',
         '    canHandleVariableCommunicationStepSize="true"',
+        '    canInterpolateInputs="true"',
         '    canGetAndSetFMUstate="true"',
         '    canSerializeFMUstate="true"',
         '    canNotUseMemoryManagementFunctions="true">',

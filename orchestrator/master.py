@@ -52,6 +52,7 @@ __all__ = [
     "Connection",
     "Event",
     "Signal",
+    "RotatingInput",
     "SimulationError",
     "Result",
     "Master",
@@ -108,6 +109,22 @@ class Signal:
     component: str
     variable: str
     function: Callable[[float], float]
+
+
+@dataclass
+class RotatingInput:
+    """A phasor input (re, im) that turns at ``omega_b * rate`` rad/s between communication
+    points, ``rate`` being the output ``rate_source`` (for example the COI frequency deviation
+    in pu).  The master passes the phasor's time derivative with
+    ``fmi2SetRealInputDerivatives`` so the FMU extrapolates it within the step
+    (canInterpolateInputs): a phasor held in a frame fixed at f0 while the system runs off f0
+    would lag by omega_b * df * h at the end of each step."""
+
+    component: str
+    re: str
+    im: str
+    rate_source: tuple[str, str]
+    omega_b: float
 
 
 class SimulationError(RuntimeError):
@@ -346,6 +363,32 @@ class _Set:
             self.unit.check(st, f"fmi2SetReal({', '.join(self.names)})", t)
 
 
+class _Rotate:
+    """Send the time derivative of rotating phasor inputs (after the inputs are set)."""
+
+    __slots__ = ("unit", "refs", "order", "buf", "src", "rate", "omega_b", "fn", "name", "_bus")
+
+    def __init__(self, unit: _Unit, rot: RotatingInput, src: tuple[int, int], rate: int, bus):
+        self.unit = unit
+        self.name = f"{rot.re}, {rot.im}"
+        self.refs = (ctypes.c_uint * 2)(
+            unit.var(rot.re).valueReference, unit.var(rot.im).valueReference
+        )
+        self.order = (ctypes.c_int * 2)(1, 1)
+        self.buf = (ctypes.c_double * 2)()
+        self.src, self.rate, self.omega_b = src, rate, rot.omega_b
+        self.fn = unit.raw["fmi2SetRealInputDerivatives"]
+        self._bus = bus
+
+    def __call__(self, t: float) -> None:
+        w = self.omega_b * self._bus[self.rate]
+        self.buf[0] = -w * self._bus[self.src[1]]
+        self.buf[1] = w * self._bus[self.src[0]]
+        st = self.fn(self.unit.c, self.refs, 2, self.order, self.buf)
+        if st > 1:
+            self.unit.check(st, f"fmi2SetRealInputDerivatives({self.name})", t)
+
+
 class Master:
     """Co-simulation of connected FMUs on a fixed communication step.
 
@@ -365,6 +408,8 @@ class Master:
         Continuous external inputs.
     progress : bool
         Show a progress bar on the terminal (stderr).
+    rotating_inputs : sequence of RotatingInput, optional
+        Phasor inputs whose derivative is sent every step (input extrapolation).
 
     Examples
     --------
@@ -386,6 +431,7 @@ class Master:
         decimation: int = 1,
         signals: Sequence[Signal] = (),
         progress: bool = False,
+        rotating_inputs: Sequence[RotatingInput] = (),
     ):
         if not (math.isfinite(step) and step > 0):
             raise ValueError(f"step = {step!r} must be finite and > 0")
@@ -402,6 +448,7 @@ class Master:
         self.ordering = ordering
         self.decimation = int(decimation)
         self.signals = list(signals)
+        self.rotating_inputs = list(rotating_inputs)
         self.progress = progress
         self._record = list(record) if record is not None else None
         self.units: dict[str, _Unit] = {}
@@ -452,6 +499,12 @@ class Master:
             if c.src_var not in reads[c.src]:
                 reads[c.src].append(c.src_var)
         for comp, var in record:
+            if var not in reads[comp]:
+                reads[comp].append(var)
+        for rot in self.rotating_inputs:
+            comp, var = rot.rate_source
+            if comp not in reads:
+                raise ValueError(f"rotating input: unknown component {comp!r}")
             if var not in reads[comp]:
                 reads[comp].append(var)
         index: dict[tuple[str, str], int] = {}
@@ -517,6 +570,29 @@ class Master:
         else:
             self._events_at = 0  # events first: feedthrough outputs are read after them
             plan = self._feedthrough_plan(reads, sources, index, make_get)
+        # the derivatives of rotating phasor inputs, from the values just read
+        feeds = {
+            (c.dst, c.dst_var): index[(c.src, c.src_var)]
+            for c in self.connections
+            if c.link.is_ideal
+        }
+        for rot in self.rotating_inputs:
+            try:
+                src = (feeds[(rot.component, rot.re)], feeds[(rot.component, rot.im)])
+            except KeyError:
+                raise ValueError(
+                    f"rotating input {rot.component}.{rot.re}/{rot.im} must be fed by "
+                    "zero-delay connections"
+                ) from None
+            plan.append(
+                _Rotate(
+                    self.units[rot.component],
+                    rot,
+                    src,
+                    index[tuple(rot.rate_source)],
+                    self.bus_view,
+                )
+            )
         self.plan = plan
 
     def _feedthrough_plan(self, reads, sources, index, make_get):

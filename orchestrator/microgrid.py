@@ -26,7 +26,15 @@ import numpy as np
 
 from orchestrator import fmus, network
 from orchestrator.delays import LinkModel
-from orchestrator.master import Component, Connection, Event, Master, Result, Signal
+from orchestrator.master import (
+    Component,
+    Connection,
+    Event,
+    Master,
+    Result,
+    RotatingInput,
+    Signal,
+)
 from orchestrator.scenario import Scenario, ScenarioError
 
 __all__ = ["System", "build", "run", "CASE_PARAMETERS", "DEFAULT_RECORD", "start_topology"]
@@ -395,8 +403,17 @@ def _disturbance_signals(scn: Scenario, model: network.NetworkModel) -> list[Sig
     return out
 
 
+def rotating_inputs(system: System, f0: float = 60.0) -> list[RotatingInput]:
+    """Every DG's terminal voltage turns with the COI frequency deviation within a step."""
+    return [
+        RotatingInput(name, "V_re", "V_im", ("sup", "df"), 2 * np.pi * f0)
+        for name in system.sg + system.ig
+    ]
+
+
 def make_master(system: System, scn: Scenario, progress: bool = False) -> Master:
-    """The master for a built system."""
+    """The master for a built system (with phasor extrapolation unless the scenario says
+    ``extrapolation = "none"``)."""
     return Master(
         system.components,
         system.connections,
@@ -406,6 +423,7 @@ def make_master(system: System, scn: Scenario, progress: bool = False) -> Master
         decimation=scn.decimation,
         signals=system.signals,
         progress=progress,
+        rotating_inputs=rotating_inputs(system) if scn.extrapolation == "phasor" else (),
     )
 
 

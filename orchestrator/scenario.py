@@ -203,6 +203,7 @@ class Scenario:
     ffc: FfcDesign = field(default_factory=FfcDesign)
     decimation: int = 10
     record: tuple[str, ...] = ()  # "component.variable"; empty: the default set
+    extrapolation: str = "phasor"  # "phasor": DG voltages turn with the COI frequency in a step
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Scenario:
@@ -237,6 +238,9 @@ class Scenario:
         times = [o.time for o in ops]
         if times != sorted(times):
             raise ScenarioError(f"operation times {times} must be in increasing order")
+        extrapolation = data.get("extrapolation", "phasor")
+        if extrapolation not in ("phasor", "none"):
+            raise ScenarioError(f"extrapolation = {extrapolation!r} must be 'phasor' or 'none'")
         record = data.get("record", [])
         if not all(isinstance(x, str) and "." in x for x in record):
             raise ScenarioError(f"record = {record!r} must list 'component.variable' names")
@@ -254,6 +258,7 @@ class Scenario:
             ffc=FfcDesign.from_dict("ffc", data.get("ffc", {})),
             decimation=int(_number("decimation", data.get("decimation", 10), 1, integer=True)),
             record=tuple(record),
+            extrapolation=extrapolation,
         )
 
     def with_changes(self, **changes) -> Scenario:

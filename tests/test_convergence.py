@@ -7,8 +7,8 @@ default step h = ``DEFAULT_STEP``, h / 2 and h / 4; the COI frequency ``sup.f_co
 compared on a common grid.  The checks: the runs stay at 60 Hz (to 1 uHz) before the
 operation at every step, the coupling error is first order in h (halving h halves the
 difference), the feedthrough ordering is more accurate than Jacobi at every step, and the
-default step meets the 1 mHz criterion against a finer step (expected to fail for now: the
-study in docs/convergence.md finds no step >= 0.1 ms that meets it).
+default step meets the 1 mHz criterion against a finer step in the feedthrough ordering
+(Jacobi, with its one-step lag, does not: an expected failure).
 """
 
 from __future__ import annotations
@@ -95,12 +95,19 @@ def test_feedthrough_is_more_accurate_than_jacobi(freq):
         assert e_ft < e_ja, (n, e_ft, e_ja)
 
 
+def test_default_step_meets_the_1_mhz_criterion(freq):
+    # the default ordering (feedthrough, with the DGs' voltages extrapolated as phasors that
+    # turn with the COI frequency) at the default step, against h / 4
+    err = _max_diff(freq[("feedthrough", 1)], freq[("feedthrough", 4)])
+    print(f"feedthrough, h = {H * 1e3:g} ms: {err * 1e3:.3g} mHz against h / 4")
+    assert err < TOL, f"feedthrough, h = {H * 1e3:g} ms: {err * 1e3:.3g} mHz"
+
+
 @pytest.mark.xfail(
     strict=True,
-    reason="docs/convergence.md: at h = 1 ms the coupling error is tens of mHz; no step "
-    ">= 0.1 ms meets 1 mHz (remove this mark when DEFAULT_STEP or the master meets it)",
+    reason="Jacobi reads the Network's voltages one step late (its feedthrough lag): at "
+    "h = 1 ms it does not meet 1 mHz; the default ordering is feedthrough",
 )
-@pytest.mark.parametrize("ordering", ORDERINGS)
-def test_default_step_meets_the_1_mhz_criterion(freq, ordering):
-    err = _max_diff(freq[(ordering, 1)], freq[("feedthrough", 4)])
-    assert err < TOL, f"{ordering}, h = {H * 1e3:g} ms: {err * 1e3:.3g} mHz"
+def test_jacobi_at_the_default_step_meets_the_1_mhz_criterion(freq):
+    err = _max_diff(freq[("jacobi", 1)], freq[("feedthrough", 4)])
+    assert err < TOL, f"jacobi, h = {H * 1e3:g} ms: {err * 1e3:.3g} mHz"

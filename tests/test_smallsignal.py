@@ -28,9 +28,9 @@ def comparison(name: str) -> dict:
 
 
 @pytest.mark.parametrize("name", list(smallsignal.FIG8_OPERATIONS))
-@pytest.mark.parametrize("signal", ["df", "P_M", "P_IG"])
+@pytest.mark.parametrize("signal", ["df", "P_M", "P_IG", "P_L"])
 def test_linear_model_follows_the_co_simulation(name, signal):
-    # issue 7: normalized RMS error below 5 %
+    # issue 7: RMS error relative to the peak below 5 %
     assert comparison(name)[signal]["nrmse"] < 0.05
 
 
@@ -41,11 +41,6 @@ def test_load_demand_step_and_final_value(name):
     assert f["extreme_rel_diff"] < 0.05
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the linear model's frequency nadir is about 10 % deeper than the co-simulation's "
-    "(NRMSE over the 10 s window < 5 % holds); the cause is not found yet",
-)
 @pytest.mark.parametrize("name", list(smallsignal.FIG8_OPERATIONS))
 def test_frequency_nadir_within_5_percent(name):
     assert comparison(name)["df"]["extreme_rel_diff"] < 0.05

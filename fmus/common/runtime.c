@@ -21,6 +21,8 @@
 #define MSG_LEN 1024
 #define SERIAL_MAGIC 0x4d47434fu /* "MGCO" */
 
+static void extrapolate_inputs(ModelInstance *comp, double t);
+
 /* ---------------------------------------------------------------- logging */
 
 /* The logger gets the finished text as its format string with no arguments (importers such
@@ -524,6 +526,10 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         const VarInfo *v = &MODEL_VARIABLES[vr[k]];
         comp->s.r[v->index] = value[k];
         tunable |= v->causality == CA_PARAMETER;
+        if (comp->s.du[v->index] != 0.0) { /* a new value cancels the old derivative */
+            comp->s.du[v->index] = 0.0;
+            comp->s.n_du--;
+        }
     }
     return after_set(comp, tunable);
 }
@@ -856,12 +862,14 @@ static fmi2Status rk4(ModelInstance *comp, double h) {
     const double t0 = comp->s.time;
     int j;
     for (j = 0; j < N_STATES; j++) x0[j] = r[STATE_INDEX[j]];
+    extrapolate_inputs(comp, t0);
     if (model_derivatives(comp) != fmi2OK) return fmi2Error;
     for (j = 0; j < N_STATES; j++) {
         k1[j] = r[DERIVATIVE_INDEX[j]];
         r[STATE_INDEX[j]] = x0[j] + 0.5 * h * k1[j];
     }
     comp->s.time = t0 + 0.5 * h;
+    extrapolate_inputs(comp, t0 + 0.5 * h);
     if (model_derivatives(comp) != fmi2OK) return fmi2Error;
     for (j = 0; j < N_STATES; j++) {
         k2[j] = r[DERIVATIVE_INDEX[j]];
@@ -873,6 +881,7 @@ static fmi2Status rk4(ModelInstance *comp, double h) {
         r[STATE_INDEX[j]] = x0[j] + h * k3[j];
     }
     comp->s.time = t0 + h;
+    extrapolate_inputs(comp, t0 + h);
     if (model_derivatives(comp) != fmi2OK) return fmi2Error;
     for (j = 0; j < N_STATES; j++) {
         const double x = x0[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + r[DERIVATIVE_INDEX[j]]);
@@ -928,6 +937,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         comp->s.time = t_next;
     }
     comp->s.time = t_end;
+    extrapolate_inputs(comp, t_end);
     if (handle_time_event(comp) != fmi2OK) return finish(comp, fmi2Error);
     comp->dirty = 1;
     if (update(comp) != fmi2OK) return finish(comp, fmi2Error);
@@ -944,11 +954,56 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[]) {
     ModelInstance *comp = (ModelInstance *)c;
-    (void)vr; (void)order; (void)value;
+    size_t k;
     CHECK("fmi2SetRealInputDerivatives", ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE);
-    if (nvr == 0) return fmi2OK;
-    log_error(comp, "%s: input derivatives are not supported (canInterpolateInputs=false)", MODEL_NAME);
-    return finish(comp, fmi2Error);
+    if (nvr > 0 && (!vr || !order || !value)) {
+        log_error(comp, "%s: fmi2SetRealInputDerivatives: NULL array", MODEL_NAME);
+        return finish(comp, fmi2Error);
+    }
+    if (comp->type != fmi2CoSimulation) {
+        log_error(comp, "%s: fmi2SetRealInputDerivatives is a Co-Simulation function", MODEL_NAME);
+        return finish(comp, fmi2Error);
+    }
+    for (k = 0; k < nvr; k++) {
+        const VarInfo *v = lookup(comp, "fmi2SetRealInputDerivatives", vr[k], VT_REAL);
+        if (!v) return finish(comp, fmi2Error);
+        if (v->causality != CA_INPUT || v->variability != VA_CONTINUOUS) {
+            log_error(comp, "%s: fmi2SetRealInputDerivatives: '%s' is not a continuous input",
+                      MODEL_NAME, v->name);
+            return finish(comp, fmi2Error);
+        }
+        if (order[k] != 1) {
+            log_error(comp, "%s: fmi2SetRealInputDerivatives: order %d of '%s' is not supported "
+                            "(first order only)", MODEL_NAME, (int)order[k], v->name);
+            return finish(comp, fmi2Error);
+        }
+        if (!isfinite(value[k])) {
+            log_error(comp, "%s: derivative of %s = %g is not finite", MODEL_NAME, v->name,
+                      value[k]);
+            return finish(comp, fmi2Error);
+        }
+    }
+    for (k = 0; k < nvr; k++) {
+        const int i = MODEL_VARIABLES[vr[k]].index;
+        if (comp->s.du[i] == 0.0 && value[k] != 0.0) comp->s.n_du++;
+        if (comp->s.du[i] != 0.0 && value[k] == 0.0) comp->s.n_du--;
+        comp->s.du[i] = value[k];
+        comp->s.u_set[i] = comp->s.r[i];
+        comp->s.t_set[i] = comp->s.time;
+    }
+    return fmi2OK;
+}
+
+/* Inputs at time t: first-order extrapolation of those with a derivative. */
+static void extrapolate_inputs(ModelInstance *comp, double t) {
+    int vr;
+    if (comp->s.n_du == 0) return;
+    for (vr = 0; vr < N_VARIABLES; vr++) {
+        const VarInfo *v = &MODEL_VARIABLES[vr];
+        if (v->type == VT_REAL && v->causality == CA_INPUT && comp->s.du[v->index] != 0.0)
+            comp->s.r[v->index] =
+                comp->s.u_set[v->index] + comp->s.du[v->index] * (t - comp->s.t_set[v->index]);
+    }
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,

@@ -25,6 +25,12 @@ typedef struct {
     int next_event_defined;
     int initialized; /* states hold an initialized value */
     int states_changed; /* the model changed continuous states at an event (ME must re-read) */
+    /* Co-Simulation input extrapolation (fmi2SetRealInputDerivatives, first order):
+     * within a step an input with a derivative is u(t) = u_set + du (t - t_set) */
+    double u_set[N_REALS];
+    double du[N_REALS];
+    double t_set[N_REALS];
+    int n_du; /* number of inputs with a non-zero derivative */
     ModelData d;     /* the model's own flat (pointer-free) data */
 } ModelState;
 

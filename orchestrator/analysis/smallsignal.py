@@ -154,8 +154,8 @@ def _node_rows(om: OperationModel, model, k: int) -> list[int]:
 
 
 def nrmse(a: np.ndarray, b: np.ndarray) -> float:
-    """rms(a - b) over the peak-to-peak range of b."""
-    return float(np.sqrt(np.mean((a - b) ** 2)) / (np.max(b) - np.min(b)))
+    """rms(a - b) relative to the peak of |b| (b is the reference)."""
+    return float(np.sqrt(np.mean((a - b) ** 2)) / np.max(np.abs(b)))
 
 
 #: the two operations of Fig. 8: switch, start topology (switches toggled after the faults)
