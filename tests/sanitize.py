@@ -85,7 +85,12 @@ def run_sanitized(script: str, fmu_dir: Path, timeout: float = 600) -> subproces
     env["ASAN_OPTIONS"] = "detect_leaks=0:halt_on_error=1:abort_on_error=0:exitcode=99"
     env["UBSAN_OPTIONS"] = "halt_on_error=1:print_stacktrace=1:exitcode=98"
     res = subprocess.run(
-        [sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=timeout
+        [sys.executable, "-c", script],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=fmu_dir,  # not the source tree: "-c" puts the working folder first on sys.path
     )
     reports = [
         line

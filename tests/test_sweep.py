@@ -269,7 +269,9 @@ dT_d = [0.0, 0.1, 0.2]
     runs = sweep.load_spec(tmp_path / "sweep.toml").expand()
     cmd = [sys.executable, "-m", "orchestrator.sweep", str(tmp_path / "sweep.toml")]
     cmd += ["--out", str(out), "--workers", "2", "--no-progress"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    # run outside the source tree: "python -m" puts the working folder first on sys.path, and
+    # the tests use the installed package (with its built FMUs)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path)
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None:
         if records(out):
