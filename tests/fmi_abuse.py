@@ -111,6 +111,30 @@ def abuse(kind: str, bad_parameters: dict | None = None) -> list[str]:
     )
     d.free()
 
+    # input derivatives: only first order, only continuous inputs, finite
+    if inputs:
+        for order, value, what, mention in (
+            (2, 1.0, "second-order input derivative", "order 2"),
+            (1, math.nan, "NaN input derivative", inputs[0].name),
+        ):
+            d = Driver(path)
+            d.init()
+            ref = (ctypes.c_uint * 1)(inputs[0].valueReference)
+            st = d.raw["fmi2SetRealInputDerivatives"](
+                d.c, ref, 1, (ctypes.c_int * 1)(order), (ctypes.c_double * 1)(value)
+            )
+            _expect_error(problems, d, st, what, mention)
+            d.free()
+    if outputs:
+        d = Driver(path)
+        d.init()
+        ref = (ctypes.c_uint * 1)(outputs[0].valueReference)
+        st = d.raw["fmi2SetRealInputDerivatives"](
+            d.c, ref, 1, (ctypes.c_int * 1)(1), (ctypes.c_double * 1)(1.0)
+        )
+        _expect_error(problems, d, st, "derivative of an output", "not a continuous input")
+        d.free()
+
     # serialization: garbage bytes are refused
     d = Driver(path)
     d.init()

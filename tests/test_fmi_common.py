@@ -175,3 +175,32 @@ def test_sanitizer_harness_catches_a_real_bug(tmp_path, body, report):
     script = f"import ctypes; ctypes.CDLL({str(lib)!r}).bug(8)\n"
     with pytest.raises(AssertionError, match=report):
         run_sanitized(script, tmp_path)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_input_derivatives_extrapolate_within_a_step(kind):
+    """fmi2SetRealInputDerivatives (canInterpolateInputs): an input with derivative du is
+    u_set + du (t - t_set) inside the step; a new value cancels the derivative."""
+    d = Driver(fmus.fmu_path(kind))
+    assert d.init() == OK, d.last_error()
+    inputs = [
+        v
+        for v in d.md.modelVariables
+        if v.causality == "input" and v.type == "Real" and v.variability == "continuous"
+    ]
+    if not inputs:
+        d.free()
+        pytest.skip(f"{kind} has no continuous Real input")
+    v = inputs[0]
+    u0 = d.get(v.name)
+    ref = (ctypes.c_uint * 1)(v.valueReference)
+    st = d.raw["fmi2SetRealInputDerivatives"](
+        d.c, ref, 1, (ctypes.c_int * 1)(1), (ctypes.c_double * 1)(1e-3)
+    )
+    assert st == OK, d.last_error()
+    assert d.step(0.0, 0.01) == OK, d.last_error()
+    assert d.get(v.name) == pytest.approx(u0 + 1e-3 * 0.01, abs=1e-15)
+    assert d.set(v.name, u0) == OK  # a new value: no derivative any more
+    assert d.step(0.01, 0.01) == OK
+    assert d.get(v.name) == u0
+    d.free()
