@@ -16,7 +16,14 @@ from fmpy.validation import validate_fmu
 
 from orchestrator import fmus
 
-__all__ = ["FlatResult", "FLAT_RUNS", "sg_operating_point", "flat_run_sg", "run_all"]
+__all__ = [
+    "FlatResult",
+    "FLAT_RUNS",
+    "dg_operating_point",
+    "sg_operating_point",
+    "flat_run_sg",
+    "run_all",
+]
 
 
 @dataclass
@@ -33,13 +40,20 @@ class FlatResult:
         return all(self.drift[k] < self.limits[k] for k in self.limits)
 
 
-def sg_operating_point(p: float = 0.6, q: float = 0.2, v: float = 1.0, theta: float = 0.0):
-    """Start values of a SynchronousGenerator at P, Q given on its own rating.
+def dg_operating_point(
+    kind: str, p: float = 0.6, q: float = 0.2, v: float = 1.0, theta: float = 0.0
+) -> dict[str, float]:
+    """Start values of a DG FMU at P, Q given on its own rating.
 
-    The interface of the FMU is in system per unit, so P and Q are converted with
+    The interface of the FMUs is in system per unit, so P and Q are converted with
     S_rated / S_base taken from the FMU's own defaults.
+
+    Returns
+    -------
+    dict
+        ``P0``, ``Q0`` (system pu), ``V0``, ``theta0`` and consistent inputs ``V_re``, ``V_im``.
     """
-    sv = fmus.start_values("SynchronousGenerator")
+    sv = fmus.start_values(kind)
     k = sv["S_rated"] / sv["S_base"]
     return {
         "P0": p * k,
@@ -49,6 +63,11 @@ def sg_operating_point(p: float = 0.6, q: float = 0.2, v: float = 1.0, theta: fl
         "V_re": v * np.cos(theta),
         "V_im": v * np.sin(theta),
     }
+
+
+def sg_operating_point(p: float = 0.6, q: float = 0.2, v: float = 1.0, theta: float = 0.0):
+    """:func:`dg_operating_point` of the SynchronousGenerator."""
+    return dg_operating_point("SynchronousGenerator", p, q, v, theta)
 
 
 def flat_run_sg(interface: str = "CoSimulation", stop: float = 10.0) -> FlatResult:
@@ -106,30 +125,8 @@ def run_all(verbose: bool = True) -> bool:
 
 
 def ig_operating_point(p: float = 0.6, q: float = 0.2, v: float = 1.0, theta: float = 0.0):
-    """Start values of an InverterGenerator at P, Q given on its own rating.
-
-    Parameters
-    ----------
-    p, q : float
-        Active and reactive power at the terminal, pu of the inverter rating ``S_rated``.
-    v, theta : float
-        Terminal voltage magnitude (pu) and angle (rad, network frame).
-
-    Returns
-    -------
-    dict
-        ``P0``, ``Q0`` (system pu), ``V0``, ``theta0`` and consistent inputs ``V_re``, ``V_im``.
-    """
-    sv = fmus.start_values("InverterGenerator")
-    k = sv["S_rated"] / sv["S_base"]
-    return {
-        "P0": p * k,
-        "Q0": q * k,
-        "V0": v,
-        "theta0": theta,
-        "V_re": v * np.cos(theta),
-        "V_im": v * np.sin(theta),
-    }
+    """:func:`dg_operating_point` of the InverterGenerator."""
+    return dg_operating_point("InverterGenerator", p, q, v, theta)
 
 
 def flat_run_ig(interface: str = "CoSimulation", stop: float = 10.0) -> FlatResult:

@@ -103,3 +103,18 @@ def run_sanitized(script: str, fmu_dir: Path, timeout: float = 600) -> subproces
             f"--- stdout\n{res.stdout[-4000:]}\n--- stderr\n{res.stderr[-8000:]}"
         )
     return res
+
+
+def assert_abuse_clean(kind: str, tmp_path: Path, bad_parameters: dict | None = None) -> None:
+    """Run :func:`fmi_abuse.abuse` on a sanitized build of ``kind`` in a subprocess."""
+    import json
+
+    fmu_dir = sanitized_fmu(kind, tmp_path)
+    here = str(Path(__file__).parent)
+    script = (
+        f"import sys, json; sys.path.insert(0, {here!r})\n"
+        "from fmi_abuse import abuse\n"
+        f"p = abuse({kind!r}, json.loads({json.dumps(bad_parameters or {})!r}))\n"
+        "assert p == [], p\n"
+    )
+    run_sanitized(script, fmu_dir)

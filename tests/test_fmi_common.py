@@ -11,7 +11,6 @@ import shutil
 import subprocess
 import sys
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,7 +19,7 @@ from fmi_abuse import abuse
 from fmi_driver import OK, Driver
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
-from sanitize import run_sanitized, sanitized_fmu
+from sanitize import assert_abuse_clean, run_sanitized
 
 from orchestrator import fmus
 from orchestrator.cli import main as cli_main
@@ -126,15 +125,7 @@ def test_misuse_gives_errors(kind):
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_misuse_is_sanitizer_clean(kind, tmp_path):
-    fmu_dir = sanitized_fmu(kind, tmp_path)
-    here = str(Path(__file__).parent)
-    script = (
-        f"import sys; sys.path.insert(0, {here!r})\n"
-        "from fmi_abuse import abuse\n"
-        f"p = abuse({kind!r})\n"
-        "assert p == [], p\n"
-    )
-    run_sanitized(script, fmu_dir)
+    assert_abuse_clean(kind, tmp_path)
 
 
 def test_cli_lists_and_exports(tmp_path, capsys):

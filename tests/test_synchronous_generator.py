@@ -7,16 +7,14 @@ k / (R_s + jX''_d), and the ramp-rate limit r_l.
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 from fmi_abuse import abuse
 from fmi_driver import OK, Driver
 from fmpy import read_model_description, simulate_fmu
-from sanitize import run_sanitized, sanitized_fmu
+from sanitize import assert_abuse_clean
 
 from orchestrator import checks, fmus
 from orchestrator.linearize import linearize
@@ -202,15 +200,7 @@ def test_bad_parameters_and_misuse():
 
 
 def test_bad_input_is_sanitizer_clean(tmp_path):
-    fmu_dir = sanitized_fmu(KIND, tmp_path)
-    here = str(Path(__file__).parent)
-    script = (
-        f"import sys, json; sys.path.insert(0, {here!r})\n"
-        "from fmi_abuse import abuse\n"
-        f"p = abuse({KIND!r}, json.loads({json.dumps(BAD)!r}))\n"
-        "assert p == [], p\n"
-    )
-    run_sanitized(script, fmu_dir)
+    assert_abuse_clean(KIND, tmp_path, BAD)
 
 
 def test_nan_voltage_during_run_is_an_error():
