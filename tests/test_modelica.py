@@ -63,8 +63,9 @@ def classes() -> list[tuple[str, Path, str]]:
             continue
         rel = path.relative_to(ROOT).with_suffix("")
         text = path.read_text()
-        m = re.search(r"^(partial\s+)?(model|block|connector|type|record|function)\s+(\w+)",
-                      text, re.M)
+        m = re.search(
+            r"^(partial\s+)?(model|block|connector|type|record|function)\s+(\w+)", text, re.M
+        )
         assert m, path
         out.append((".".join(rel.parts), path, (m.group(1) or "") + m.group(2)))
     return out
@@ -109,8 +110,12 @@ def test_package_layout():
         assert (folder / "package.mo").read_text().startswith(within), folder
     for name, path, _ in classes():
         text = path.read_text()
-        decl = re.findall(r"^(?:partial\s+)?(?:model|block|connector|type|record|function|package)"
-                          r"\s+(\w+)", text, re.M)
+        decl = re.findall(
+            r"^(?:partial\s+)?(?:model|block|connector|type|record|function|package)"
+            r"\s+(\w+)",
+            text,
+            re.M,
+        )
         assert decl == [path.stem], (path, decl)
         assert text.startswith(f"within {name.rsplit('.', 1)[0]};"), path
     # no Modelica Standard Library anywhere
@@ -147,8 +152,11 @@ def test_parameters_have_unit_and_description(name):
         ("SynchronousGenerator", "MGCosim.Generators.SynchronousGenerator", set()),
         ("InverterGenerator", "MGCosim.Generators.InverterGenerator", set()),
         # the Supervisor's FFC coefficient sets and the COI arrays live in other classes
-        ("Supervisor", "MGCosim.Controls.SecondaryFrequencyControl",
-         {"M", "S_rated", "S_num", "S_den", "H_num", "H_den", "op_id"}),
+        (
+            "Supervisor",
+            "MGCosim.Controls.SecondaryFrequencyControl",
+            {"M", "S_rated", "S_num", "S_den", "H_num", "H_den", "op_id"},
+        ),
     ],
 )
 def test_parameter_names_and_defaults_match_fmu(kind, model, skip):
@@ -181,10 +189,16 @@ def test_harness_simulates(name):
 @pytest.mark.parametrize(
     ("name", "unit", "outputs"),
     [
-        ("MGCosim.Tests.Generators.SynchronousGeneratorPowerStep", "sg",
-         ["P_e", "Q_e", "P_m", "omega", "I_re", "I_im", "V_t"]),
-        ("MGCosim.Tests.Generators.InverterGeneratorPowerStep", "ig",
-         ["P_IG", "Q_IG", "f_meas", "I_re", "I_im", "V_t"]),
+        (
+            "MGCosim.Tests.Generators.SynchronousGeneratorPowerStep",
+            "sg",
+            ["P_e", "Q_e", "P_m", "omega", "I_re", "I_im", "V_t"],
+        ),
+        (
+            "MGCosim.Tests.Generators.InverterGeneratorPowerStep",
+            "ig",
+            ["P_IG", "Q_IG", "f_meas", "I_re", "I_im", "V_t"],
+        ),
     ],
 )
 def test_flat_run(name, unit, outputs):
@@ -265,12 +279,19 @@ def test_synchronous_generator_power_step(height, ramp_limited):
     # shapes it (there a 10 % error in T_1 or T_4 of the twin moves P_m by 4-5 % of its peak)
     name = "MGCosim.Tests.Generators.SynchronousGeneratorPowerStep"
     stop, t_step = 4.0, 0.5
-    r = compiled(name).with_params(dFR_step=height).simulate(
-        t=(0.0, stop), dt=0.01, config=rumoca.SimConfig(**CONFIG))
+    r = (
+        compiled(name)
+        .with_params(dFR_step=height)
+        .simulate(t=(0.0, stop), dt=0.01, config=rumoca.SimConfig(**CONFIG))
+    )
     out = ["P_m", "omega", "P_e", "Q_e", "I_re", "I_im"]
-    f = simulate_fmu(str(fmus.fmu_path("SynchronousGenerator")), stop_time=stop,
-                     output_interval=0.01, output=out,
-                     input=step_signal(stop, t_step, height, "dFR", V_re=1.0, V_im=0.0))
+    f = simulate_fmu(
+        str(fmus.fmu_path("SynchronousGenerator")),
+        stop_time=stop,
+        output_interval=0.01,
+        output=out,
+        input=step_signal(stop, t_step, height, "dFR", V_re=1.0, V_im=0.0),
+    )
     check(r, f, [(f"sg.{n}", n) for n in out], left=(t_step,))
     # which regime the comparison covered: dP_m/dt on the machine base against r_l
     p = fmus.start_values("SynchronousGenerator", "parameter")
@@ -288,9 +309,13 @@ def test_inverter_generator_power_step():
     name = "MGCosim.Tests.Generators.InverterGeneratorPowerStep"
     stop, t_step, height = 2.0, 0.5, 0.01
     r = simulated(name, stop, 0.01)
-    f = simulate_fmu(str(fmus.fmu_path("InverterGenerator")), stop_time=stop,
-                     output_interval=0.01, output=["P_IG", "Q_IG", "I_re", "I_im"],
-                     input=step_signal(stop, t_step, height, "dFR", V_re=1.0, V_im=0.0))
+    f = simulate_fmu(
+        str(fmus.fmu_path("InverterGenerator")),
+        stop_time=stop,
+        output_interval=0.01,
+        output=["P_IG", "Q_IG", "I_re", "I_im"],
+        input=step_signal(stop, t_step, height, "dFR", V_re=1.0, V_im=0.0),
+    )
     check(r, f, [("ig.P_IG", "P_IG"), ("ig.I_re", "I_re")], left=(t_step,))
     # no reactive response to an active-power step: both stay within 1 % of the P peak
     for mo_name, ref_name in [("ig.Q_IG", "Q_IG"), ("ig.I_im", "I_im")]:
@@ -309,9 +334,13 @@ def test_inverter_generator_frequency_ramp():
     tau = np.clip(t - t0, 0.0, t1 - t0)
     phi = 2 * math.pi * 60.0 * a * (tau**2 / 2 + tau * np.maximum(t - t1, 0.0))
     out = ["P_IG", "Q_IG", "I_re", "I_im", "f_meas"]
-    f = simulate_fmu(str(fmus.fmu_path("InverterGenerator")), stop_time=stop,
-                     output_interval=1e-4, output=out,
-                     input=structured(t, V_re=np.cos(phi), V_im=np.sin(phi)))
+    f = simulate_fmu(
+        str(fmus.fmu_path("InverterGenerator")),
+        stop_time=stop,
+        output_interval=1e-4,
+        output=out,
+        input=structured(t, V_re=np.cos(phi), V_im=np.sin(phi)),
+    )
     f = f[::100]
     assert f["time"][1] == pytest.approx(0.01)
     check(r, f, [(f"ig.{n}", n) for n in ["f_meas", "P_IG", "I_re", "I_im"]])
@@ -352,9 +381,14 @@ def test_feedforward_filter_step():
         start |= {f"{label}_num[1,1,{c + 1}]": v for c, v in enumerate(num)}
         start |= {f"{label}_den[1,1,{c}]": v for c, v in enumerate(den) if c > 0}
     r = simulated(name, stop, 0.01)
-    f = simulate_fmu(str(fmus.fmu_path("Supervisor")), stop_time=stop, output_interval=0.01,
-                     start_values=start, output=["ffc_sg[1]", "ffc_ig[1]"],
-                     input=step_signal(stop, t_nr, 1.0, "nr[1]"))
+    f = simulate_fmu(
+        str(fmus.fmu_path("Supervisor")),
+        stop_time=stop,
+        output_interval=0.01,
+        start_values=start,
+        output=["ffc_sg[1]", "ffc_ig[1]"],
+        input=step_signal(stop, t_nr, 1.0, "nr[1]"),
+    )
     check(r, f, [("ffc_S.y", "ffc_sg[1]"), ("ffc_H.y", "ffc_ig[1]")], left=(t_nr,))
     # final values S(0) = alpha p(0) and H(0) = beta p(0) (t_g(0) = v_i(0) = 1)
     # (still settling with T_L = 0.58 s at t = 3 s, hence the 6 % band)
@@ -373,8 +407,14 @@ def test_secondary_frequency_control_ramp():
     tau = np.clip(t - t0, 0.0, t1 - t0)
     inp = structured(t, **{f"omega[{g + 1}]": 1.0 + a[g] * tau for g in range(4)})
     out = ["df", *[f"sfc_sg[{g}]" for g in range(1, 5)], *[f"sfc_ig[{i}]" for i in range(1, 5)]]
-    f = simulate_fmu(str(fmus.fmu_path("Supervisor")), stop_time=stop, output_interval=1e-4,
-                     start_values={"M[3]": 2.5, "M[4]": 1.5}, output=out, input=inp)
+    f = simulate_fmu(
+        str(fmus.fmu_path("Supervisor")),
+        stop_time=stop,
+        output_interval=1e-4,
+        start_values={"M[3]": 2.5, "M[4]": 1.5},
+        output=out,
+        input=inp,
+    )
     f = f[::100]
     pairs = [("coi.df", "df")] + [(f"sfc.{n}", n) for n in out[1:]]
     check(r, f, pairs)
@@ -444,8 +484,15 @@ def pandapower_solve(closed: bool) -> np.ndarray:
     pp.create_impedance(net, bus[0], bus[1], rft_pu=z_n.real, xft_pu=z_n.imag, sn_mva=S_BASE)
     for a, b, r, x, bsh in LINES:
         pp.create_line_from_parameters(
-            net, bus[a + 1], bus[b + 1], length_km=1.0, r_ohm_per_km=r * z_b,
-            x_ohm_per_km=x * z_b, c_nf_per_km=bsh / z_b / (2 * math.pi * F0) * 1e9, max_i_ka=1.0)
+            net,
+            bus[a + 1],
+            bus[b + 1],
+            length_km=1.0,
+            r_ohm_per_km=r * z_b,
+            x_ohm_per_km=x * z_b,
+            c_nf_per_km=bsh / z_b / (2 * math.pi * F0) * 1e9,
+            max_i_ka=1.0,
+        )
     pp.create_switch(net, bus[3], bus[4], et="b", closed=closed)
     for k, (pl, ql) in LOADS.items():
         pp.create_load(net, bus[k + 1], p_mw=pl * S_BASE, q_mvar=ql * S_BASE)
