@@ -298,6 +298,22 @@ def _write_report(out: Path, s: dict, table_v, table_vi, ratios, rs) -> None:
         "See analysis/ (table_i.md, fig3_bode.png, fig4_param_error.png, fig5_delay.png, "
         "analysis.json).",
         "",
+        "## Where and why the numbers differ from the paper's",
+        "",
+        "- The test microgrid is this project's (`orchestrator/data/test_mg`): the paper's "
+        "Fig. 6 is not available, so the switch locations, DG sites and hence the restored "
+        "and shed loads differ (TSW4 restores 0.071 pu, SSW1 sheds 0.088 pu of S_base here).",
+        "- Case 2's df_pk is larger than the paper's: the same Table II gains meet these load "
+        "steps, and the SGs' ramp-rate limit r_l = 0.05 pu/s (Table II) holds their P_m back.",
+        f"- dT_set uses +-{band:g} Hz, a band the paper does not state; with the SFC sampled "
+        "every T_s = 0.5 s, case 2 here often does not settle into it before the next "
+        "operation (10 s), which then counts as 10 s.",
+        "- dPM_rms and dPIG_rms are the rms of the total SG mechanical and IG powers' "
+        "deviation from their initial values, in pu of S_base = 2.92 MVA; the paper does not "
+        "define its base or reference, and its values are about 5 times ours.",
+        "- The restoration scenario's RegD and PV amplitudes (`scenarios/restoration.toml`) "
+        "are this project's choice; the paper does not give them.",
+        "",
         f"Total wall time: {s['wall_time_s']:.0f} s.",
     ]
     (out / "report.md").write_text("\n".join(lines) + "\n")
