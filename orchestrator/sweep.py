@@ -617,8 +617,12 @@ def _watch_parent(ppid: int) -> None:
     """Worker initializer: end this worker when the sweep process that started it dies.
 
     A sweep killed with SIGKILL must not leave workers finishing runs behind it (a restarted
-    sweep would then do those runs a second time, concurrently).
+    sweep would then do those runs a second time, concurrently).  Also one BLAS/OpenMP
+    thread per worker unless the environment says otherwise (the workers are the
+    parallelism; numpy is not imported yet here).
     """
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
     if sys.platform.startswith("linux"):
         with contextlib.suppress(Exception):
             import ctypes
