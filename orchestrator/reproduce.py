@@ -241,8 +241,9 @@ def _write_report(out: Path, s: dict, table_v, table_vi, ratios, rs) -> None:
     lines = [
         "# mgcosim reproduce report" + (" (quick)" if s["quick"] else ""),
         "",
-        "Our numbers beside the paper's. All runs: fixed communication step 1 ms, "
-        f"feedthrough-aware ordering; dT_set uses the band +-{band:g} Hz.",
+        "Our numbers beside the paper's. All runs: fixed communication step "
+        f"{rs.step * 1e3:g} ms, feedthrough-aware ordering with phasor extrapolation of the "
+        f"DGs' voltages; dT_set uses the band +-{band:g} Hz.",
         "",
         "## Table V analog: single-event study (TSW4 closes at 5 s, SSW1 opens at 15 s)",
         "",

@@ -39,7 +39,7 @@ __all__ = [
 ]
 
 #: the default communication step (the convergence study in docs/convergence.md)
-DEFAULT_STEP = 1e-3
+DEFAULT_STEP = 5e-4
 
 #: the scenarios shipped with the package (installed from ``scenarios/`` of the source
 #: tree; in a source checkout, that folder itself)

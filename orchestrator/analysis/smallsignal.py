@@ -172,7 +172,7 @@ def compare_operation(
     case: int = 2,
     t_op: float = 1.0,
     length: float = 10.0,
-    step: float = 1e-3,
+    step: float | None = None,
 ) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
     """Co-simulate one operation from its power-flow equilibrium and compare with the linear
     closed loop.
@@ -189,6 +189,7 @@ def compare_operation(
     from orchestrator.analysis.mgmodel import operation_model
 
     model = ffc.network_model()
+    step = scenario.DEFAULT_STEP if step is None else step
     scn = scenario.Scenario.from_dict(
         {
             "name": f"{action} {switch}",
