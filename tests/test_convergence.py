@@ -106,7 +106,7 @@ def test_default_step_meets_the_1_mhz_criterion(freq):
 @pytest.mark.xfail(
     strict=True,
     reason="Jacobi reads the Network's voltages one step late (its feedthrough lag): at "
-    "h = 1 ms it does not meet 1 mHz; the default ordering is feedthrough",
+    "the default step it does not meet 1 mHz; the default ordering is feedthrough",
 )
 def test_jacobi_at_the_default_step_meets_the_1_mhz_criterion(freq):
     err = _max_diff(freq[("jacobi", 1)], freq[("feedthrough", 4)])
