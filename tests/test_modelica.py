@@ -23,15 +23,21 @@ from __future__ import annotations
 
 import math
 import re
+import shutil
+import subprocess
+import sys
 import warnings
+import zipfile
 from functools import cache
 from pathlib import Path
 
 import numpy as np
 import pytest
+import tomllib
+from fmpy import platform as FMI_PLATFORM
 from fmpy import read_model_description, simulate_fmu
 
-from orchestrator import fmus
+from orchestrator import fmus, network
 
 rumoca = pytest.importorskip("rumoca")
 
@@ -551,3 +557,257 @@ def test_small_network_switch_close(name, reference):
         vm = vmag[-1]
         p_load = sum(pl * (z * vm[k] ** 2 + i * vm[k] + p) for k, (pl, _) in LOADS.items())
         assert at(r, "net.P_load", times)[-1] == pytest.approx(p_load, rel=1e-9)
+
+
+# ---------------------------------------------------------------------------------------------
+# the small network against a four-bus build of the Network FMU
+
+#: the FMU source tree (absent in an installed-only test run)
+FMU_SRC = Path(__file__).resolve().parents[1] / "fmus"
+#: structural sizes of the small network: 4 buses, the switch 3-4, the SG and the IG, one
+#: load area (bus 4, so that ``energized[1]`` reports the switch's effect), one PV site
+#: (bus 2, injecting nothing: ``P_pv[1] = 0``)
+SMALL_DIMS = {"N_NODE": 4, "N_DG": 2, "N_SW": 1, "N_AREA": 1, "N_PV": 1}
+#: series impedance r + jx (pu) of the branch 3-4 that carries the FMU's switch: the resource
+#: format puts every switch on a branch with r, x not both 0, the Modelica switch is ideal.
+#: 1e-5 moves a bus voltage by |I_34| |z| ~ 1.4e-6 pu, and its admittance (7e4 pu) keeps the
+#: rounding of the nodal currents (~1e-11) below the FMU's Newton tolerance 1e-10.
+SWITCH_RX = (1e-5, 1e-5)
+SMALL_HARNESS = "MGCosim.Tests.Network.SmallNetworkSwitchClose"
+
+
+def _cut_start_lists(text: str, dims: dict[str, int]) -> str:
+    """``model.toml`` with every per-element start list cut to the first ``dims`` elements.
+
+    codegen.py needs one start value per element, and the committed lists have the 35-node
+    sizes (8 DGs, 11 switches); the first elements are kept (this test sets every one it
+    uses: G_N, B_N as parameters, I_re, I_im and sw as inputs).
+    """
+    spec = tomllib.loads(text)["var"]
+    head, *blocks = text.split("[[var]]")
+    assert len(blocks) == len(spec)
+    out = [head]
+    for block, var in zip(blocks, spec, strict=True):
+        start, dim = var.get("start"), var.get("dim")
+        if isinstance(start, list) and isinstance(dim, str):
+            kept = start[: dims.get(dim, len(start))]
+            value = ", ".join(
+                ("true" if v else "false") if isinstance(v, bool) else repr(v) for v in kept
+            )
+            block, n = re.subn(r"(?m)^start = \[.*\]$", f"start = [{value}]", block)
+            assert n == 1, var["name"]
+        out.append(block)
+    return "[[var]]".join(out)
+
+
+def _mo_arrays(path: Path) -> dict[str, list[float]]:
+    """The literal array parameters ``name[n] = {...}`` of a Modelica file (rumoca reports no
+    array values); the test checks them against the simulated result as well."""
+    pattern = r"parameter\s+[\w.]+\s+(\w+)\[(\d+)\]\s*=\s*\{([^}]*)\}"
+    out = {}
+    for name, n, body in re.findall(pattern, path.read_text()):
+        out[name] = [float(v) for v in body.split(",")]
+        assert len(out[name]) == int(n), name
+    return out
+
+
+def small_network_data() -> dict:
+    """The SmallNetwork's data as set in the Modelica files and the harness."""
+    par = {p.name: p.value for p in compiled(SMALL_HARNESS).parameters}
+    arr = _mo_arrays(PKG / "Network" / "SmallNetwork.mo")
+    text = (PKG / "Network" / "SmallNetwork.mo").read_text()
+    # the topology the resource file below encodes (buses 1..4 as in Vmag)
+    connects = re.findall(r"connect\(([\w.]+), ([\w.]+)\);", text)
+    assert connects == [
+        ("dg1.p", "line12.p"),
+        ("line12.n", "line23.p"),
+        ("line12.n", "dg2.p"),
+        ("line12.n", "load2.p"),
+        ("line23.n", "load3.p"),
+        ("line23.n", "sw34.p"),
+        ("sw34.n", "load4.p"),
+    ], connects
+    assert "Vmag = {dg1.V, dg2.V, load3.V, load4.V};" in text
+    # every load takes the network's ZIP shares and V_lo; no other modifier in the harness
+    for k in (2, 3, 4):
+        assert f"load{k}(P_L = P_L[{k - 1}], Q_L = Q_L[{k - 1}], Z = Z, I = I, Pc = Pc, " in text
+    assert "net(" not in (PKG / "Tests" / "Network" / "SmallNetworkSwitchClose.mo").read_text()
+    g = {k: par[f"net.{k}"] for k in ["R_12", "X_12", "B_12", "R_23", "X_23", "B_23"]}
+    return dict(
+        lines=[
+            ("L12", "B1", "B2", g["R_12"], g["X_12"], g["B_12"]),
+            ("L23", "B2", "B3", g["R_23"], g["X_23"], g["B_23"]),
+        ],
+        loads={f"B{k + 2}": (arr["P_L"][k], arr["Q_L"][k]) for k in range(3)},
+        zip=(par["net.Z"], par["net.I"], par["net.Pc"]),
+        V_lo=par["net.V_lo"],
+        Y_N=[complex(g_, b_) for g_, b_ in zip(arr["G_N"], arr["B_N"], strict=True)],
+        t_close=par["t_close"],
+        E=par["E_mag"] * np.exp(1j * par["E_ang"]),
+        I_IG=par["I2_mag"] * np.exp(1j * par["I2_ang"]),
+    )
+
+
+def small_network_model(d: dict) -> network.NetworkModel:
+    """The SmallNetwork as a Network FMU resource (orchestrator/network.py's data model)."""
+    zip_ = tuple(d["zip"])
+    nodes = [network.Node("B1", 0.0, 0.0, zip_, zip_)]
+    nodes += [network.Node(n, p, q, zip_, zip_) for n, (p, q) in d["loads"].items()]
+    branches = [network.Branch(*line) for line in d["lines"]]
+    branches.append(network.Branch("S34", "B3", "B4", *SWITCH_RX, 0.0))
+    # the SG's rating from its Norton admittance (S_rated / S_base) / (R_s + jX''_d), so that
+    # the default admittances of the resource are the Modelica ones (checked below)
+    y_sg = network.default_norton_admittances(
+        network.NetworkModel(
+            "one",
+            network.S_BASE_MVA,
+            network.V_BASE_KV,
+            network.F0_HZ,
+            [],
+            [],
+            [],
+            [network.DG("g", "B1", "synchronous", 1.0)],
+            [],
+        )
+    )
+    s_rated = d["Y_N"][0].real / y_sg[0][0]
+    return network.NetworkModel(
+        name="mgcosim-small-network",
+        s_base_mva=network.S_BASE_MVA,
+        v_base_kv=network.V_BASE_KV,
+        f_hz=network.F0_HZ,
+        nodes=nodes,
+        branches=branches,
+        switches=[network.Switch("SW34", "S34", "sectionalizing", False, False)],
+        dgs=[
+            network.DG("SG1", "B1", "synchronous", s_rated),
+            network.DG("IG2", "B2", "inverter", 0.3),
+        ],
+        areas=[network.LoadArea("A4", False, ("B4",))],
+        pv=[network.PVSite("PV2", "B2")],
+    )
+
+
+@pytest.fixture
+def small_network_fmu(tmp_path) -> Path:
+    """Network.fmu built from the source tree with the small network's sizes and resource."""
+    if not FMU_SRC.is_dir():
+        pytest.skip(f"no FMU source tree at {FMU_SRC} (installed-only test run)")
+    gen, stage = tmp_path / "gen", tmp_path / "stage"
+    definition = FMU_SRC / "Network" / "model.toml"
+    dims = [a for k, v in SMALL_DIMS.items() for a in ("--dim", f"{k}={v}")]
+    cmd = [sys.executable, str(FMU_SRC / "codegen.py"), str(definition), str(gen), *dims]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0 and "start values for" in res.stderr:
+        # the committed start lists have the 35-node sizes: generate from a copy cut to size,
+        # in a folder that lists the same C sources (codegen names them in the description)
+        definition = tmp_path / "definition" / "model.toml"
+        definition.parent.mkdir()
+        definition.write_text(
+            _cut_start_lists((FMU_SRC / "Network" / "model.toml").read_text(), SMALL_DIMS)
+        )
+        for c in (FMU_SRC / "Network").glob("*.c"):
+            (definition.parent / c.name).symlink_to(c)
+        cmd[2] = str(definition)
+        res = subprocess.run(cmd, capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    so = stage / "binaries" / FMI_PLATFORM / "Network.so"
+    so.parent.mkdir(parents=True)
+    sources = [FMU_SRC / "common" / "runtime.c", *sorted((FMU_SRC / "Network").glob("*.c"))]
+    inc = [gen, FMU_SRC / "Network", FMU_SRC / "common", FMU_SRC / "common" / "fmi2"]
+    subprocess.run(
+        [
+            "gcc",
+            "-shared",
+            "-fPIC",
+            "-O2",
+            "-fvisibility=hidden",
+            *[a for p in inc for a in ("-I", str(p))],
+            *map(str, sources),
+            "-o",
+            str(so),
+            "-lm",
+        ],
+        check=True,
+        capture_output=True,
+    )
+    shutil.copy(gen / "modelDescription.xml", stage / "modelDescription.xml")
+    network.write_resource(
+        small_network_model(small_network_data()), stage / "resources" / "network.txt"
+    )
+    fmu = tmp_path / "Network.fmu"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
+        for p in sorted(stage.rglob("*")):
+            if p.is_file():
+                zf.write(p, p.relative_to(stage).as_posix())
+    return fmu
+
+
+def test_small_network_switch_close_fmu(small_network_fmu):
+    # the switch 3-4 closing at t_close with the harness's DG currents, the rumoca twin
+    # against the four-bus Network FMU (fmpy, the switch a Boolean input signal); the peak of
+    # a voltage output is the peak of its change max|y(t) - y(0)| over the run
+    d = small_network_data()
+    stop, t_close = 1.0, d["t_close"]
+    r = simulated(SMALL_HARNESS, stop, 0.01)
+    # the array data parsed from SmallNetwork.mo is what rumoca simulated: the DG currents
+    # are the harness's, Y_N = (I_N - I_t) / V at each DG, P = P_L (Z V^2 + I V + Pc) for
+    # each load (last sample, every bus energized)
+    i_n = [d["Y_N"][0] * d["E"], d["I_IG"]]
+    for k in range(2):
+        col = r[f"net.I_re[{k + 1}]"][-1] + 1j * r[f"net.I_im[{k + 1}]"][-1]
+        assert col == pytest.approx(i_n[k], abs=1e-14)
+        u = f"net.dg{k + 1}.p."
+        v = r[u + "vr"][-1] + 1j * r[u + "vi"][-1]
+        i_t = -(r[u + "ir"][-1] + 1j * r[u + "ii"][-1])
+        assert (i_n[k] - i_t) / v == pytest.approx(d["Y_N"][k], abs=1e-12)
+    z, i, p = d["zip"]
+    for k, (pl, ql) in enumerate(d["loads"].values()):
+        vm = r[f"net.load{k + 2}.V"][-1]
+        assert r[f"net.load{k + 2}.P"][-1] == pytest.approx(pl * (z * vm**2 + i * vm + p))
+        assert r[f"net.load{k + 2}.Q"][-1] == pytest.approx(ql * (z * vm**2 + i * vm + p))
+    # the resource's DG ports carry the Modelica Norton admittances
+    with zipfile.ZipFile(small_network_fmu) as zf:
+        model = network.parse_resource(zf.read("resources/network.txt"))
+    g_n, b_n = network.default_norton_admittances(model)
+    assert g_n + 1j * b_n == pytest.approx(np.array(d["Y_N"]), rel=1e-12, abs=1e-15)
+
+    times = np.array([0.0, t_close, t_close, stop])
+    cols = {"sw[1]": (np.bool_, [False, False, True, True])}
+    for k in range(2):
+        cols[f"I_re[{k + 1}]"] = (float, [i_n[k].real] * 4)
+        cols[f"I_im[{k + 1}]"] = (float, [i_n[k].imag] * 4)
+    cols["P_pv[1]"] = (float, [0.0] * 4)
+    cols["load_scale"] = (float, [1.0] * 4)
+    signal = np.array(
+        list(zip(times, *(v for _, v in cols.values()), strict=True)),
+        dtype=[("time", float), *((n, t) for n, (t, _) in cols.items())],
+    )
+    start = {"V_lo": d["V_lo"]}
+    for k in range(2):
+        start |= {f"G_N[{k + 1}]": d["Y_N"][k].real, f"B_N[{k + 1}]": d["Y_N"][k].imag}
+    volts = [f"Vmag[{n}]" for n in range(1, 5)]
+    volts += ["V_re[1]", "V_im[1]", "V_re[2]", "V_im[2]"]
+    f = simulate_fmu(
+        str(small_network_fmu),
+        stop_time=stop,
+        step_size=0.01,
+        output_interval=0.01,
+        start_values=start,
+        output=[*volts, "P_load", "Q_load", "energized[1]"],
+        input=signal,
+    )
+    assert len(f) == 101
+    print("small network, rumoca twin against the 4-bus Network FMU (fmpy):")
+    worst = check(r, f, [(f"net.{n}", n) for n in volts], left=(t_close,))
+    print(f"largest deviation: {max(worst.values()):.3e} of the peak ({max(worst, key=worst.get)})")
+    # all of it is the switch branch's impedance (it scales with SWITCH_RX: 1e-6 gives 1.5e-7)
+    assert max(worst.values()) < 1e-4
+    # bus 4 dead before the switch closes (FMU: V = 0, area not energized), energized after
+    before = f["time"] <= t_close  # fmpy records the output before the input event at t_close
+    assert np.all(f["Vmag[4]"][before] == 0.0) and np.all(f["Vmag[4]"][~before] > 0.9)
+    assert not np.any(f["energized[1]"][before]) and np.all(f["energized[1]"][~before])
+    # the loads draw the same power on both sides (the switch branch loses ~1e-11 pu)
+    for n in ["P_load", "Q_load"]:
+        dev = np.max(np.abs(at(r, f"net.{n}", f["time"], (t_close,)) - f[n]))
+        assert dev < 1e-5 * np.max(np.abs(f[n] - f[n][0])), (n, dev)
