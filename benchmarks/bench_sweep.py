@@ -7,7 +7,7 @@ Usage::
 
 The sweep: the single-event scenario cut to 6.5 s (TSW4 closes at 5 s; decimation 50),
 case 2, with ``communication__seed`` = 1..N (each run a full co-simulation: power flow,
-FMU start-up, 6500 steps, metrics, results written).  The same sweep runs, each time into
+FMU start-up, 6.5 s of steps, metrics, results written).  The same sweep runs, each time into
 a fresh output folder, on the local process pool with 1 worker, with 2 workers, and on a
 ``dask.distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True)``, in
 this one process.  Each figure is wall time from the call of :func:`run_sweep` to its

@@ -683,7 +683,15 @@ class _LocalPool:
                             rec = fut.result()
                         except BrokenProcessPool:
                             broken = True
-                            if _attempts(Path(task["run_dir"])) > started[task["id"]]:
+                            run_dir = Path(task["run_dir"])
+                            done = _read_record(run_dir / "metrics.json")
+                            if (
+                                done is not None
+                                and done.get("status") in FINAL_STATUSES
+                                and (done.get("attempt") or 0) > started[task["id"]]
+                            ):
+                                on_done(task, done)  # it finished just before the break
+                            elif _attempts(run_dir) > started[task["id"]]:
                                 suspects.append(task)
                             else:
                                 queue.append(task)
