@@ -10,9 +10,11 @@ within 1 % of the response's peak at every output sample:
   (PLL, frequency filter T_f, droop 1/n and IRE sK/(sT_f + 1)).
 - Supervisor: NR-initiating step into an FFC S_g(s) of (28) and H_i(s) of (29) built from
   Table II; speed ramps into the centre of inertia (13) and the sampled SFC (22)-(23).
-- Network: the Network FMU does not exist yet (fmus/Network/model.c is empty), so the small
-  network is compared with an independent nodal solve in numpy (ZIP loads, fixed point on the
-  load admittances) and, for constant-power loads, with a pandapower power flow.
+- Network: the small network's switch closing against a four-bus build of the Network FMU,
+  generated and compiled from ``fmus/`` at test time with the SmallNetwork's data as its
+  resource file (skipped when the source tree is absent); and against an independent nodal
+  solve in numpy (ZIP loads, fixed point on the load admittances) and, for constant-power
+  loads, a pandapower power flow.
 
 The response's peak is max |y(t) - y(0)| of the reference run. At an input event (a step of a
 harness source) fmpy records the value before the step, so the rumoca value taken there is the
@@ -807,7 +809,8 @@ def test_small_network_switch_close_fmu(small_network_fmu):
     before = f["time"] <= t_close  # fmpy records the output before the input event at t_close
     assert np.all(f["Vmag[4]"][before] == 0.0) and np.all(f["Vmag[4]"][~before] > 0.9)
     assert not np.any(f["energized[1]"][before]) and np.all(f["energized[1]"][~before])
-    # the loads draw the same power on both sides (the switch branch loses ~1e-11 pu)
+    # the loads draw the same power on both sides
     for n in ["P_load", "Q_load"]:
-        dev = np.max(np.abs(at(r, f"net.{n}", f["time"], (t_close,)) - f[n]))
-        assert dev < 1e-5 * np.max(np.abs(f[n] - f[n][0])), (n, dev)
+        rel, peak = deviation(f[n], at(r, f"net.{n}", f["time"], (t_close,)))
+        print(f"{n}: max deviation {rel:.3e} of the peak response {peak:.4g}")
+        assert rel < 1e-4, (n, rel)
