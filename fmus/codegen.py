@@ -233,6 +233,15 @@ def load(path: Path, dim_overrides: dict[str, int] | None = None) -> Model:
         for d in shape:
             count *= d
         starts = start if isinstance(start, list) else [start] * count
+        resized = dim_overrides and any(
+            d in dim_overrides
+            for d in ([] if dim is None else (dim if isinstance(dim, list) else [dim]))
+        )
+        if len(starts) != count and isinstance(start, list) and resized:
+            # the lists describe the default sizes: a build with other sizes keeps the first
+            # values and pads with zero (the importer sets what it needs)
+            pad = False if vtype == "Boolean" else 0
+            starts = (list(starts) + [pad] * count)[:count]
         if len(starts) != count:
             raise _err(path, where, f"{len(starts)} start values for {count} elements")
         for k in range(count):
