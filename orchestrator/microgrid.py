@@ -165,6 +165,16 @@ def _dg_outputs_from_voltages(
     return pf
 
 
+@cache
+def test_microgrid() -> network.NetworkModel:
+    """The test microgrid's network model, built once per process (runs share its power
+    flows through :func:`operating_point`'s cache)."""
+    return network.build_test_microgrid()
+
+
+test_microgrid.__test__ = False  # not a pytest test
+
+
 def start_topology(model: network.NetworkModel, ops: tuple[str, ...]) -> tuple[bool, ...]:
     """Switch states after the faults with the named switches toggled in order."""
     names = [s.name for s in model.switches]
@@ -273,7 +283,7 @@ def build(scn: Scenario, ffc_sets=None) -> System:
     -------
     System
     """
-    model = network.build_test_microgrid()
+    model = test_microgrid()
     states = start_topology(model, scn.start_topology)
     pf = operating_point(model, states)
     case = CASE_PARAMETERS[scn.case]

@@ -74,11 +74,11 @@ def v_hat(ig: dict, e: float = 0.0) -> control.TransferFunction:
 
 
 def _without_rotation(om: OperationModel) -> control.StateSpace:
-    """p(s) with the common-angle mode removed (angles relative to the first SG's)."""
-    names = [st for lin in om.dg_lin for st in lin.states]
-    r = np.array([1.0 if st in ("delta", "theta") else 0.0 for st in names])
-    ref = names.index("delta") if "delta" in names else int(np.argmax(r))
-    n = len(names)
+    """p(s) with the common-angle mode removed (angles relative to the first angle state
+    of the COI reference)."""
+    r = om.rotation
+    ref = int(np.argmax(om.coi_angle))
+    n = len(r)
     m = np.eye(n) - np.outer(r, np.eye(n)[ref])
     keep = [k for k in range(n) if k != ref]
     a = (m @ om.A_MG)[np.ix_(keep, keep)]
@@ -178,9 +178,11 @@ def _operation(before, after, case, label):
     return operation_model(network_model(), before, after, case=case, label=label)
 
 
-@cache
 def network_model():
-    return network.build_test_microgrid()
+    """The test microgrid's network model (shared with :mod:`orchestrator.microgrid`)."""
+    from orchestrator.microgrid import test_microgrid
+
+    return test_microgrid()
 
 
 @cache

@@ -151,6 +151,8 @@ class OperationModel:
     dg_slices: list[slice]
     B_FR: np.ndarray  # columns: d(state)/d(dFR of each DG)
     P_out: np.ndarray  # rows: P_m of SGs / P_IG of IGs (system pu) from the states
+    rotation: np.ndarray = field(repr=False, default=None)  # the common-angle direction r
+    coi_angle: np.ndarray = field(repr=False, default=None)  # row: theta_coi = coi_angle @ x
     pf_before: network.PowerFlowResult = field(repr=False, default=None)
 
     def p_system(self) -> control.StateSpace:
@@ -376,5 +378,7 @@ def operation_model(
         dg_slices=slices,
         B_FR=B_FR,
         P_out=P_out,
+        rotation=r,
+        coi_angle=coi_angle,
         pf_before=pf,
     )

@@ -37,23 +37,6 @@ def supervisor_linearization(n_sg: int, n_ig: int, s_rated: list[float], case_pa
     return linearize(fmus.fmu_path("Supervisor"), inputs=inputs, outputs=outputs, start=start)
 
 
-def _rotation(om: OperationModel):
-    names = [st for lin in om.dg_lin for st in lin.states]
-    kinds = [
-        lin_kind for lin, lin_kind in zip(om.dg_lin, om.dg_names, strict=True) for _ in lin.states
-    ]
-    r = np.array([1.0 if st in ("delta", "theta") else 0.0 for st in names])
-    coi = np.array(
-        [
-            1.0 if st == "delta" and k.startswith("sg") else 0.0
-            for st, k in zip(names, kinds, strict=True)
-        ]
-    )
-    if not coi.any():
-        coi = r.copy()
-    return r, coi / (coi @ r)
-
-
 def closed_loop(
     om: OperationModel,
     t_end: float,
@@ -85,7 +68,7 @@ def closed_loop(
     s_rated = [model.dgs[k].s_rated_mva for k in sg]
     sup = supervisor_linearization(len(sg), len(ig), s_rated, case_params or {})
     n = om.A_MG.shape[0]
-    r, coi_angle = _rotation(om)
+    r, coi_angle = om.rotation, om.coi_angle
     # outputs of the DGs as functions of x: y = C_y x + D_y dV, dV = Z (C x - dI_T u)
     zc = om.Z @ om.C_DG
     zi = -(om.Z @ om.dI_T)
