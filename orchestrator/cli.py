@@ -151,8 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw = sub.add_parser(
         "sweep",
         help="run many scenarios (a grid or a list of runs) on a process pool or Dask",
-        description="Run a sweep file (format: python -m pydoc orchestrator.sweep); "
-        "resumable: a sweep started again skips the runs it finished.",
+        description=sweep.DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sweep.add_arguments(sw)
 
