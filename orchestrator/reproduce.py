@@ -228,6 +228,22 @@ def reproduce(
     return summary
 
 
+def _dtd_max_sentence(s: dict) -> str:
+    """The small-signal dT_d,max beside the delays where the co-simulated ratio stays < 1."""
+    rows = s.get("analysis", {}).get("table_i", [])
+    dmax = {r["reading"]: r["delay_s"] for r in rows if r.get("system") == "dT_d_max"}
+    if not dmax:
+        return ""
+    rob = s["robustness"]
+    return (
+        f"The small-signal analysis gives dT_d,max = {dmax.get('paper', float('nan')):.3f} s "
+        f"(aggregate reading; {dmax.get('microgrid', float('nan')):.3f} s for the microgrid "
+        f"reading; paper 0.504 s); the co-simulated df_pk ratio of case 1 to case 2 stays below "
+        f"1 up to the largest delay of the grid ({max(rob['dT_d']):g} s) in "
+        f"{rob['below_1_pk_pct']:.0f} % of the grid."
+    )
+
+
 def _json_default(x):
     if isinstance(x, (np.floating, np.integer)):
         return x.item()
@@ -289,6 +305,8 @@ def _write_report(out: Path, s: dict, table_v, table_vi, ratios, rs) -> None:
         f"of the grid, that of df_rms in {rob['below_1_rms_pct']:.0f} %; the largest ratios: "
         + ", ".join(f"{k} {v:.3f}" for k, v in rob["worst"].items())
         + ".",
+        "",
+        _dtd_max_sentence(s),
         "",
         "![Fig. 12 analog](robustness/fig12.png)",
         "",
