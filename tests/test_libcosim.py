@@ -20,6 +20,7 @@ import pytest
 
 from orchestrator import interop, microgrid, scenario, ssp
 from orchestrator.delays import LinkModel
+from orchestrator.scenario import DEFAULT_STEP
 
 ROOT = Path(__file__).resolve().parents[1]
 SINGLE_EVENT = ROOT / "scenarios" / "single_event.toml"
@@ -109,7 +110,7 @@ def test_export_command_defaults_to_the_microgrid_after_the_faults(tmp_path):
     ssd = interop.export_command(tmp_path / "mg")
     assert ssd == tmp_path / "mg" / "SystemStructure.ssd"
     comps, conns, step = interop.load_ssp(ssd)
-    assert len(comps) == 10 and len(conns) == 44 and step == 1e-3
+    assert len(comps) == 10 and len(conns) == 44 and step == DEFAULT_STEP
     assert interop.read_events(tmp_path / "mg") == []
     assert ET.parse(ssd).getroot().get("name") == "microgrid"
 
