@@ -12,7 +12,7 @@ Examples
 >>> lin = linearize(fmu_path("SynchronousGenerator"), inputs=["dFR"], outputs=["P_m"],
 ...                 start={"V_re": 1.0, "V_im": 0.0})
 >>> lin.A.shape
-(12, 12)
+(13, 13)
 """
 
 from __future__ import annotations

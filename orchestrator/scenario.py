@@ -10,7 +10,7 @@ Examples
 --------
 >>> s = Scenario.from_dict({"name": "x", "case": 2, "stop_time": 1.0})
 >>> s.case, s.step, s.ordering
-(2, 0.001, 'feedthrough')
+(2, 0.0005, 'feedthrough')
 >>> Scenario.from_dict({"nmae": "x"})  # doctest: +ELLIPSIS, +IGNORE_EXCEPTION_DETAIL
 Traceback (most recent call last):
 ...

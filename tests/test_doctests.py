@@ -1,0 +1,32 @@
+"""The Examples sections of the public modules run as doctests (on the installed package)."""
+
+from __future__ import annotations
+
+import doctest
+import importlib
+
+import pytest
+
+MODULES = [
+    "orchestrator.delays",
+    "orchestrator.scenario",
+    "orchestrator.metrics",
+    "orchestrator.ssp",
+    "orchestrator.master",
+    "orchestrator.fmus",
+    "orchestrator.linearize",
+    "orchestrator.supervisor",
+    "orchestrator.sweep",
+    "orchestrator.data_signals",
+    "orchestrator.analysis.aggregate",
+]
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_examples(name):
+    module = importlib.import_module(name)
+    res = doctest.testmod(
+        module, optionflags=doctest.ELLIPSIS | doctest.IGNORE_EXCEPTION_DETAIL, verbose=False
+    )
+    assert res.attempted > 0, f"{name} has no examples"
+    assert res.failed == 0
