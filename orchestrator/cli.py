@@ -213,6 +213,6 @@ def main(argv: list[str] | None = None) -> int:
     except CliError as exc:
         print(f"mgcosim: error: {exc}", file=sys.stderr)
         return 2
-    except (ValueError, FileNotFoundError, RuntimeError) as exc:
+    except (ValueError, OSError, RuntimeError) as exc:
         print(f"mgcosim: error: {exc}", file=sys.stderr)
         return 2

@@ -171,7 +171,12 @@ class _Unit:
     def __init__(self, comp: Component):
         self.name = comp.name
         path = str(comp.fmu)
-        self.md = read_model_description(path)
+        if not Path(path).is_file():
+            raise ValueError(f"component {comp.name}: FMU file {path} does not exist")
+        try:
+            self.md = read_model_description(path)
+        except Exception as exc:  # fmpy raises several kinds for a broken archive
+            raise ValueError(f"component {comp.name}: {path} is not a valid FMU: {exc}") from exc
         if self.md.coSimulation is None:
             raise ValueError(f"component {comp.name}: {path} has no Co-Simulation interface")
         if path not in _UNZIPPED:

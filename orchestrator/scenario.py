@@ -235,6 +235,14 @@ class Scenario:
             if op.time > stop:
                 raise ScenarioError(f"operation[{k}].time = {op.time} is after stop_time = {stop}")
             ops.append(op)
+        for k, op in enumerate(ops):
+            # operations sit on the communication grid (the master would cut a step to hit
+            # them, but then a delay of n steps would no longer be n h after them)
+            n = op.time / step
+            if abs(n - round(n)) > 1e-9 * max(1.0, n):
+                raise ScenarioError(
+                    f"operation[{k}].time = {op.time} is not a multiple of step = {step}"
+                )
         times = [o.time for o in ops]
         if times != sorted(times):
             raise ScenarioError(f"operation times {times} must be in increasing order")

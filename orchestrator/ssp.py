@@ -258,12 +258,18 @@ def from_ssd(text: str, base: Path | None = None) -> SspSystem:
                 lk = ann.find("mg:Link", NS)
                 if lk is not None:
                     seed = lk.get("seed")
-                    link = LinkModel(
-                        delay=float(lk.get("delay", 0)),
-                        jitter=float(lk.get("jitter", 0)),
-                        loss=float(lk.get("loss", 0)),
-                        seed=int(seed) if seed is not None else None,
-                    )
+                    try:
+                        link = LinkModel(
+                            delay=float(lk.get("delay", 0)),
+                            jitter=float(lk.get("jitter", 0)),
+                            loss=float(lk.get("loss", 0)),
+                            seed=int(seed) if seed is not None else None,
+                        )
+                    except ValueError as exc:
+                        raise ValueError(
+                            f"connection {a['startElement']}.{a['startConnector']} -> "
+                            f"{a['endElement']}.{a['endConnector']}: {exc}"
+                        ) from exc
         conns.append(
             Connection(
                 a["startElement"], a["startConnector"], a["endElement"], a["endConnector"], link
@@ -302,7 +308,10 @@ def read_ssd(path: str | os.PathLike) -> SspSystem:
         path = target / "SystemStructure.ssd"
     if not path.is_file():
         raise FileNotFoundError(f"no SystemStructure.ssd at {path}")
-    return from_ssd(path.read_text(), base=path.parent)
+    try:
+        return from_ssd(path.read_text(), base=path.parent)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from exc
 
 
 def pack_ssp(ssd_dir: str | os.PathLike, out: str | os.PathLike) -> Path:

@@ -140,3 +140,46 @@ def test_bad_link_settings():
     ]:
         with pytest.raises(ValueError, match=match):
             LinkModel(**kw)
+
+
+def _ssd(tmp_path, text):
+    (tmp_path / "SystemStructure.ssd").write_text(text)
+    return tmp_path
+
+
+def test_bad_ssp_files_name_the_file_and_the_field(tmp_path):
+    from orchestrator import ssp
+
+    comps = [
+        Component("a", fmu_path("SynchronousGenerator")),
+        Component("b", fmu_path("SynchronousGenerator")),
+    ]
+    good = ssp.to_ssd(comps, [Connection("a", "P_m", "b", "dFR", LinkModel(delay=0.1))], step=H)
+    with pytest.raises(ValueError, match="SystemStructure.ssd.*not well-formed"):
+        ssp.read_ssd(_ssd(tmp_path, good[:200]))
+    bad = good.replace('endElement="b"', 'endElement="zz"')
+    with pytest.raises(ValueError, match="no component named 'zz'"):
+        ssp.read_ssd(_ssd(tmp_path, bad))
+    bad = good.replace('endConnector="dFR"', 'endConnector="dFRX"')
+    with pytest.raises(ValueError, match="has no connector 'dFRX'"):
+        ssp.read_ssd(_ssd(tmp_path, bad))
+    bad = good.replace('delay="0.1"', 'delay="-0.1"')
+    with pytest.raises(ValueError, match=r"a.P_m -> b.dFR: link delay = -0.1"):
+        ssp.read_ssd(_ssd(tmp_path, bad))
+
+
+def test_bad_systems_are_refused_with_the_name(tmp_path):
+    start = checks.sg_operating_point()
+    sg = fmu_path("SynchronousGenerator")
+    missing = Component("x", tmp_path / "Nope.fmu", start)
+    with pytest.raises(ValueError, match=r"component x: FMU file .*Nope.fmu does not exist"):
+        Master([missing], [], step=H).run(0.01)
+    comps = [Component("a", sg, dict(start)), Component("b", sg, dict(start))]
+    with pytest.raises(ValueError, match="no variable 'nope'"):
+        Master(comps, [Connection("a", "nope", "b", "dFR")], step=H).run(0.01)
+    with pytest.raises(ValueError, match="unknown component 'c'"):
+        Master(comps, [Connection("a", "P_m", "c", "dFR")], step=H).run(0.01)
+    net = Component("n", fmu_path("Network"))
+    # a Real output into a Boolean input: mismatched types
+    with pytest.raises(ValueError, match=r"n.sw\[1\] is not a Real"):
+        Master([*comps, net], [Connection("a", "P_m", "n", "sw[1]")], step=H).run(0.01)

@@ -156,3 +156,34 @@ def test_cli_reports_a_bad_scenario_in_one_line(tmp_path, capsys):
     assert cli_main(["run", str(scn), "--out", str(tmp_path / "o"), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "unknown switch 'NOPE'" in err
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ('name = "x\n', "not valid TOML"),
+        (
+            'name = "x"\nstep = 0.003\n[[operation]]\ntime = 1.0\nswitch = "TSW4"\n'
+            'action = "close"\n',
+            "not a multiple of step",
+        ),
+        ('name = "x"\n[communication]\ndelay = -0.2\n', "delay = -0.2"),
+        ('name = "x"\nnmae = 1\n', "unknown field 'nmae'"),
+    ],
+)
+def test_cli_bad_scenario_files_exit_2(tmp_path, capsys, text, match):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    assert cli_main(["run", str(f), "--out", str(tmp_path / "o"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and match in err and "bad.toml" in err
+
+
+def test_cli_missing_scenario_and_unwritable_export_exit_2(tmp_path, capsys):
+    assert cli_main(["run", str(tmp_path / "none.toml"), "--out", str(tmp_path)]) == 2
+    assert "none.toml does not exist" in capsys.readouterr().err
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert cli_main(["fmus", "export", str(blocker / "sub")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("mgcosim: error:") and "sub" in err and err.count("\n") == 0
