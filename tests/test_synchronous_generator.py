@@ -210,3 +210,99 @@ def test_nan_voltage_during_run_is_an_error():
     assert d.set("V_re", math.nan) >= 3
     assert "V_re" in d.last_error()
     d.free()
+
+
+def test_swing_initial_acceleration():
+    """A step in mechanical power: d(speed)/dt = dP/M at once (ME derivatives; dP on the
+    machine base, M = 2H)."""
+    import ctypes
+
+    d = Driver(fmus.fmu_path(KIND), interface="ME")
+    assert d.init(checks.sg_operating_point()) == OK
+    assert d.raw["fmi2EnterContinuousTimeMode"](d.c) == OK
+    n = len(d.md.derivatives)
+    names = [u.variable.derivative.name for u in d.md.derivatives]
+    x = (ctypes.c_double * n)()
+    assert d.raw["fmi2GetContinuousStates"](d.c, x, n) == OK
+    dx0 = (ctypes.c_double * n)()
+    assert d.raw["fmi2GetDerivatives"](d.c, dx0, n) == OK
+    dp = 0.05  # pu of the rating
+    x[names.index("Pmech")] += dp
+    assert d.raw["fmi2SetContinuousStates"](d.c, x, n) == OK
+    dx = (ctypes.c_double * n)()
+    assert d.raw["fmi2GetDerivatives"](d.c, dx, n) == OK
+    accel = dx[names.index("w")] - dx0[names.index("w")]
+    assert accel == pytest.approx(dp / params()["M"], rel=0.01)
+    d.free()
+
+
+def test_four_instances_in_one_process_are_independent():
+    """Four instances with different parameters stepped together give the results of four
+    runs each alone (no shared state)."""
+    cases = [{"M": 2.0}, {"M": 3.0, "D": 0.5}, {"m": 0.2}, {"T1": 0.3}]
+    dfr = 0.002
+
+    def run(instances):
+        out = {}
+        for k, d in instances:
+            assert d.init({**checks.sg_operating_point(), **cases[k]}) == OK
+        for j in range(400):
+            for _, d in instances:
+                if j == 50:
+                    assert d.set("dFR", dfr) == OK
+                assert d.step(j * 1e-3, 1e-3) == OK
+        for k, d in instances:
+            out[k] = (d.get("omega"), d.get("P_m"), d.get("P_e"))
+            d.free()
+        return out
+
+    together = run([(k, Driver(fmus.fmu_path(KIND))) for k in range(4)])
+    alone = {}
+    for k in range(4):
+        alone.update(run([(k, Driver(fmus.fmu_path(KIND)))]))
+    assert together == alone
+    assert len({v for v in together.values()}) == 4  # the parameters do matter
+
+
+def test_libcosim_steps_it_like_fmpy():
+    """libcosim (libcosimpy) loads the FMU and steps it for 1 s: same outputs as fmpy's
+    Co-Simulation run with the same step to 1e-12."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    start = {**checks.sg_operating_point(), "dFR": 0.01}  # absorbed: a step at t = 0.2 s
+    path = str(fmus.fmu_path(KIND))
+    md = read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    outs = ["omega", "P_m", "P_e", "Q_e", "I_re", "I_im"]
+    log_output_level(CosimLogLevel.ERROR)
+    ex = CosimExecution.from_step_size(step_size=int(1e6))
+    idx = ex.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name="sg"))
+    for name, value in start.items():
+        ex.real_initial_value(idx, vr[name], value)
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    from libcosimpy.CosimManipulator import CosimManipulator
+
+    man = CosimManipulator.create_override()
+    ex.add_manipulator(man)
+    lc = []
+    for k in range(1000):
+        if k == 200:
+            man.slave_real_values(idx, [vr["dFR"]], [0.02])
+        ex.step()
+        lc.append(obs.last_real_values(idx, [vr[o] for o in outs]))
+    ex.stop()
+    d = Driver(fmus.fmu_path(KIND))
+    assert d.init(start) == OK
+    ours = []
+    for k in range(1000):
+        if k == 200:
+            assert d.set("dFR", 0.02) == OK
+        assert d.step(k * 1e-3, 1e-3) == OK
+        ours.append([d.get(o) for o in outs])
+    d.free()
+    np.testing.assert_allclose(np.array(lc), np.array(ours), rtol=0, atol=1e-12)
+    assert np.ptp(np.array(ours)[:, 1]) > 1e-3  # P_m moved: the comparison is not trivial
