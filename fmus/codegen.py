@@ -520,6 +520,13 @@ def render_header(model: Model) -> str:
         )
     lines.append("};")
     lines.append("")
+    real_inputs = [v for v in model.variables if v.type == "Real" and v.causality == "input"]
+    lines.append(f"#define N_REAL_INPUTS {len(real_inputs)}")
+    lines.append("/* storage index of every Real input (for input extrapolation) */")
+    lines.append(f"static const int REAL_INPUT_INDEX[{max(len(real_inputs), 1)}] = {{")
+    lines.append("    " + (", ".join(str(v.index) for v in real_inputs) or "0"))
+    lines.append("};")
+    lines.append("")
     if states:
         lines.append("static const int STATE_INDEX[N_STATES] = {")
         lines.append("    " + ", ".join(str(v.index) for v in states))

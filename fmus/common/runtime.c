@@ -996,13 +996,11 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
 
 /* Inputs at time t: first-order extrapolation of those with a derivative. */
 static void extrapolate_inputs(ModelInstance *comp, double t) {
-    int vr;
+    int k;
     if (comp->s.n_du == 0) return;
-    for (vr = 0; vr < N_VARIABLES; vr++) {
-        const VarInfo *v = &MODEL_VARIABLES[vr];
-        if (v->type == VT_REAL && v->causality == CA_INPUT && comp->s.du[v->index] != 0.0)
-            comp->s.r[v->index] =
-                comp->s.u_set[v->index] + comp->s.du[v->index] * (t - comp->s.t_set[v->index]);
+    for (k = 0; k < N_REAL_INPUTS; k++) {
+        const int i = REAL_INPUT_INDEX[k];
+        if (comp->s.du[i] != 0.0) comp->s.r[i] = comp->s.u_set[i] + comp->s.du[i] * (t - comp->s.t_set[i]);
     }
 }
 
