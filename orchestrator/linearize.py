@@ -119,28 +119,21 @@ def linearize(
             return dx, y
 
         _, y0 = evaluate(x0, u0)
-        A = np.zeros((nx, nx))
-        C = np.zeros((ny, nx))
-        for j in range(nx):
-            h = abs_step + rel_step * abs(x0[j])
-            xp, xm = x0.copy(), x0.copy()
-            xp[j] += h
-            xm[j] -= h
-            fp, gp = evaluate(xp, u0)
-            fm, gm = evaluate(xm, u0)
-            A[:, j] = (fp - fm) / (2 * h)
-            C[:, j] = (gp - gm) / (2 * h)
-        B = np.zeros((nx, nu))
-        D = np.zeros((ny, nu))
-        for j in range(nu):
-            h = abs_step + rel_step * abs(u0[j])
-            up, um = u0.copy(), u0.copy()
-            up[j] += h
-            um[j] -= h
-            fp, gp = evaluate(x0, up)
-            fm, gm = evaluate(x0, um)
-            B[:, j] = (fp - fm) / (2 * h)
-            D[:, j] = (gp - gm) / (2 * h)
+
+        def jacobians(v0, at):
+            """Central differences of (derivatives, outputs) in each element of v0."""
+            df, dg = np.zeros((nx, len(v0))), np.zeros((ny, len(v0)))
+            for j in range(len(v0)):
+                h = abs_step + rel_step * abs(v0[j])
+                vp, vm = v0.copy(), v0.copy()
+                vp[j] += h
+                vm[j] -= h
+                (fp, gp), (fm, gm) = evaluate(*at(vp)), evaluate(*at(vm))
+                df[:, j], dg[:, j] = (fp - fm) / (2 * h), (gp - gm) / (2 * h)
+            return df, dg
+
+        A, C = jacobians(x0, lambda x: (x, u0))
+        B, D = jacobians(u0, lambda u: (x0, u))
         evaluate(x0, u0)
     finally:
         model.terminate()
