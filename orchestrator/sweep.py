@@ -553,22 +553,7 @@ def run_one(task: dict) -> dict:
         f.write(f"{time.strftime('%Y-%m-%dT%H:%M:%S')} start host={host} pid={pid}\n")
     attempt = _attempts(run_dir)
     scn: Scenario = task["scenario"]
-    record: dict[str, Any] = {
-        "id": task["id"],
-        "name": task["name"],
-        "status": "failed",
-        "fields": task["fields"],
-        "metrics": dict.fromkeys(METRIC_NAMES),
-        "wall_time": None,
-        "cpu_time": None,
-        "sim_wall_time": None,
-        "steps": None,
-        "error": None,
-        "attempt": attempt,
-        "host": host,
-        "pid": pid,
-        "fingerprint": task["fingerprint"],
-    }
+    record = _failed_record(task, None, attempt, host, pid)
     try:
         runner = _resolve(task.get("runner") or DEFAULT_RUNNER)
         result = runner(scn, out=run_dir)
@@ -763,12 +748,9 @@ class _DaskPool:
             self.client.close(timeout=5)
 
 
-def _crashed(task: dict, message: str) -> dict:
-    """Record a run whose worker died (written by the sweep process)."""
-    run_dir = Path(task["run_dir"])
-    run_dir.mkdir(parents=True, exist_ok=True)
-    err = {"type": "WorkerDied", "message": message}
-    record = {
+def _failed_record(task: dict, error, attempt: int, host, pid) -> dict[str, Any]:
+    """A run's record before (or instead of) its results: status failed, no metrics."""
+    return {
         "id": task["id"],
         "name": task["name"],
         "status": "failed",
@@ -778,13 +760,21 @@ def _crashed(task: dict, message: str) -> dict:
         "cpu_time": None,
         "sim_wall_time": None,
         "steps": None,
-        "error": err,
-        "attempt": _attempts(run_dir),
-        "host": None,
-        "pid": None,
+        "error": error,
+        "attempt": attempt,
+        "host": host,
+        "pid": pid,
         "fingerprint": task["fingerprint"],
-        "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
     }
+
+
+def _crashed(task: dict, message: str) -> dict:
+    """Record a run whose worker died (written by the sweep process)."""
+    run_dir = Path(task["run_dir"])
+    run_dir.mkdir(parents=True, exist_ok=True)
+    err = {"type": "WorkerDied", "message": message}
+    record = _failed_record(task, err, _attempts(run_dir), None, None)
+    record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     _write_json_atomic(run_dir / "error.json", err)
     _write_json_atomic(run_dir / "metrics.json", record)
     return record
