@@ -70,19 +70,24 @@ def sg_operating_point(p: float = 0.6, q: float = 0.2, v: float = 1.0, theta: fl
     return dg_operating_point("SynchronousGenerator", p, q, v, theta)
 
 
-def flat_run_sg(interface: str = "CoSimulation", stop: float = 10.0) -> FlatResult:
-    """Flat run of the SynchronousGenerator against a fixed voltage source."""
-    start = sg_operating_point()
-    res = simulate_fmu(
-        str(fmus.fmu_path("SynchronousGenerator")),
+def _simulate(kind: str, interface: str, start: dict, stop: float, output: list[str]):
+    """fmpy run of one FMU at 1 ms from start values (CVode for Model Exchange)."""
+    return simulate_fmu(
+        str(fmus.fmu_path(kind)),
         fmi_type=interface,
         start_values=start,
         stop_time=stop,
         step_size=1e-3,
         output_interval=1e-3,
-        output=["omega", "P_e", "Q_e", "P_m"],
+        output=output,
         solver="CVode",
     )
+
+
+def flat_run_sg(interface: str = "CoSimulation", stop: float = 10.0) -> FlatResult:
+    """Flat run of the SynchronousGenerator against a fixed voltage source."""
+    start = sg_operating_point()
+    res = _simulate("SynchronousGenerator", interface, start, stop, ["omega", "P_e"])
     return FlatResult(
         "SynchronousGenerator",
         interface,
@@ -145,16 +150,7 @@ def flat_run_ig(interface: str = "CoSimulation", stop: float = 10.0) -> FlatResu
         Largest deviation of P_IG from P0 and of f_meas from 1 pu.
     """
     start = ig_operating_point()
-    res = simulate_fmu(
-        str(fmus.fmu_path("InverterGenerator")),
-        fmi_type=interface,
-        start_values=start,
-        stop_time=stop,
-        step_size=1e-3,
-        output_interval=1e-3,
-        output=["P_IG", "Q_IG", "f_meas"],
-        solver="CVode",
-    )
+    res = _simulate("InverterGenerator", interface, start, stop, ["P_IG", "f_meas"])
     return FlatResult(
         "InverterGenerator",
         interface,

@@ -17,6 +17,17 @@ def _cols(data: pd.DataFrame, suffix: str) -> list[str]:
     return [c for c in data.columns if c.endswith(suffix)]
 
 
+def _save(fig, ax, title: str, path) -> Path:
+    """Title the first panel, lay out, write the PNG and free the figure."""
+    if title:
+        ax[0].set_title(title)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_run(
     data: pd.DataFrame,
     path: str | Path,
@@ -50,13 +61,7 @@ def plot_run(
         a.grid(alpha=0.3)
         for t_op in operations or []:
             a.axvline(t_op, color="grey", ls="--", lw=0.7)
-    if title:
-        ax[0].set_title(title)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, ax, title, path)
 
 
 def plot_cases(
@@ -84,10 +89,4 @@ def plot_cases(
     for a in ax:
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
-    if title:
-        ax[0].set_title(title)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, ax, title, path)
