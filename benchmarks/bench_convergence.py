@@ -47,7 +47,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from orchestrator import microgrid, scenario
+from orchestrator.analysis import ffc
+from orchestrator.microgrid import scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 F0 = 60.0  # Hz
@@ -135,7 +136,7 @@ def run_one(scn: scenario.Scenario, ordering: str, step: float, grid: float) -> 
         decimation=decimation_for(step, grid),
         record=("sup.f_coi",),
     )
-    res = microgrid.run(s)
+    res = ffc.simulate(s)
     if not res.ok:
         raise RuntimeError(f"case {scn.case}, {ordering}, h = {step * 1e3:g} ms: {res.error}")
     t = res.data.index.to_numpy()

@@ -18,7 +18,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from fmi_driver import Driver  # noqa: E402
 
-from orchestrator import checks, fmus  # noqa: E402
+from orchestrator.cosim import fmus  # noqa: E402
+from orchestrator.microgrid import checks
 
 H = 1e-3
 

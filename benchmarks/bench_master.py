@@ -18,7 +18,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from orchestrator import interop, microgrid, scenario
+from orchestrator.analysis import ffc
+from orchestrator.cosim import interop
+from orchestrator.microgrid import builder as microgrid
+from orchestrator.microgrid import scenario
+from orchestrator.studies import export
 
 
 def main() -> int:
@@ -40,7 +44,7 @@ def main() -> int:
         f"restoration scenario, case 2, {args.stop:g} s, h = {scn.step * 1e3:g} ms, "
         f"{len(scn.operations)} switch operations, no RegD/PV"
     )
-    system = microgrid.build(scn)
+    system = microgrid.build(scn, ffc.sets_for(scn))
     walls = {}
     for label, s in (
         ("ours, feedthrough + extrapolation", scn),
@@ -56,7 +60,7 @@ def main() -> int:
         assert r.ok, r.error
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "ssp"
-        interop.export_ssp(scn.with_changes(ordering="jacobi"), out, system=system)
+        export.export_ssp(scn.with_changes(ordering="jacobi"), out, system=system)
         ssd = out / "SystemStructure.ssd"
         inline = ssd.read_text()
         for label, threads in (

@@ -22,7 +22,7 @@ import time
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from orchestrator import fmus
+from orchestrator.cosim import fmus
 
 
 def _median_us(fn, n: int) -> float:

@@ -26,8 +26,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from orchestrator import scenario
-from orchestrator.sweep import SweepSpec, run_sweep
+from orchestrator.microgrid import scenario
+from orchestrator.studies.sweep import SweepSpec, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 

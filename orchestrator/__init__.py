@@ -1,8 +1,15 @@
 """mgcosim: FMI co-simulation of feedforward frequency control in a self-healing microgrid.
 
-The package bundles four FMI 2.0 FMUs built from C sources at install time
-(:mod:`orchestrator.fmus`), the master algorithm, the analytical model of the paper and the
-case studies.  The command-line interface is ``mgcosim`` (:mod:`orchestrator.cli`).
+The package bundles four FMI 2.0 FMUs built from C sources at install time, in layers that
+import only downwards:
+
+* :mod:`orchestrator.cosim`: FMI 2.0 co-simulation of any FMUs (FMU paths, master, delays,
+  SSP, libcosim, linearization);
+* :mod:`orchestrator.microgrid`: the test microgrid as FMUs (network, builder, Supervisor
+  protocol, scenarios, metrics);
+* :mod:`orchestrator.analysis`: the analytical model, FFC design, small-signal analysis;
+* :mod:`orchestrator.studies`: runs, sweeps, reproduce, plots;
+* :mod:`orchestrator.cli`: the command-line interface ``mgcosim`` on top.
 """
 
 __version__ = "0.1.0"

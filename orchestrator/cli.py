@@ -18,7 +18,7 @@ class CliError(Exception):
 
 
 def _fmus_list(args: argparse.Namespace) -> int:
-    from orchestrator import fmus
+    from orchestrator.cosim import fmus
 
     kinds = fmus.available()
     if not kinds:
@@ -37,7 +37,7 @@ def _fmus_list(args: argparse.Namespace) -> int:
 
 
 def _fmus_export(args: argparse.Namespace) -> int:
-    from orchestrator import fmus
+    from orchestrator.cosim import fmus
 
     for path in fmus.export(args.dir, args.kind or None):
         print(path)
@@ -45,13 +45,14 @@ def _fmus_export(args: argparse.Namespace) -> int:
 
 
 def _fmus_check(args: argparse.Namespace) -> int:
-    from orchestrator import checks
+    from orchestrator.microgrid import checks
 
     return 0 if checks.run_all(verbose=True) else 1
 
 
 def _run(args: argparse.Namespace) -> int:
-    from orchestrator import runner, scenario
+    from orchestrator.microgrid import scenario
+    from orchestrator.studies import runner
 
     scn = scenario.load(args.scenario)
     changes = {}
@@ -78,9 +79,9 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _ssp_export(args: argparse.Namespace) -> int:
-    from orchestrator import interop
+    from orchestrator.studies import export
 
-    print(interop.export_command(args.out, args.scenario, pack=args.pack))
+    print(export.export_command(args.out, args.scenario, pack=args.pack))
     return 0
 
 
@@ -93,7 +94,7 @@ def _analyze(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from orchestrator import reproduce
+    from orchestrator.studies import reproduce
 
     s = reproduce.reproduce(
         args.out,
@@ -146,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.set_defaults(func=_run)
 
-    from orchestrator import sweep
+    from orchestrator.studies import sweep
 
     sw = sub.add_parser(
         "sweep",

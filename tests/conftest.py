@@ -10,7 +10,7 @@ import pytest
 # tests import their helpers (sanitize.py, fmi_driver.py) by module name
 sys.path.insert(0, str(Path(__file__).parent))
 
-from orchestrator import fmus  # noqa: E402
+from orchestrator.cosim import fmus  # noqa: E402
 
 
 def built_kinds() -> list[str]:

@@ -11,7 +11,7 @@ import math
 
 from fmi_driver import ERROR, OK, Driver
 
-from orchestrator.fmus import fmu_path
+from orchestrator.cosim.fmus import fmu_path
 
 
 def _expect_error(problems, d, status, what, must_mention=""):

@@ -14,7 +14,7 @@ import sys
 import zipfile
 from pathlib import Path
 
-from orchestrator.fmus import fmu_path
+from orchestrator.cosim.fmus import fmu_path
 
 SANITIZE_FLAGS = [
     "-fsanitize=address,undefined",
@@ -75,7 +75,7 @@ def sanitized_fmu(kind: str, tmp_path: Path) -> Path:
 def run_sanitized(script: str, fmu_dir: Path, timeout: float = 600) -> subprocess.CompletedProcess:
     """Run ``script`` in a Python subprocess under the sanitizers; raise on any report.
 
-    The script sees ``MGCOSIM_FMU_DIR=fmu_dir`` so :func:`orchestrator.fmus.fmu_path` finds
+    The script sees ``MGCOSIM_FMU_DIR=fmu_dir`` so :func:`orchestrator.cosim.fmus.fmu_path` finds
     the sanitized FMUs.  It must exit with status 0.
     """
     env = dict(os.environ)

@@ -8,16 +8,16 @@ import importlib
 import pytest
 
 MODULES = [
-    "orchestrator.delays",
-    "orchestrator.scenario",
-    "orchestrator.metrics",
-    "orchestrator.ssp",
-    "orchestrator.master",
-    "orchestrator.fmus",
-    "orchestrator.linearize",
-    "orchestrator.supervisor",
-    "orchestrator.sweep",
-    "orchestrator.data_signals",
+    "orchestrator.cosim.delays",
+    "orchestrator.microgrid.scenario",
+    "orchestrator.microgrid.metrics",
+    "orchestrator.cosim.ssp",
+    "orchestrator.cosim.master",
+    "orchestrator.cosim.fmus",
+    "orchestrator.cosim.linearize",
+    "orchestrator.microgrid.supervisor",
+    "orchestrator.studies.sweep",
+    "orchestrator.microgrid.signals",
     "orchestrator.analysis.aggregate",
 ]
 

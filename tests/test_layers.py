@@ -47,8 +47,9 @@ def imports(name: str, path: Path, known: set[str]) -> set[str]:
                 pkg = pkg[: len(pkg) - node.level + 1]
                 base = ".".join(pkg + ([base] if base else []))
             # "from pkg import mod" imports the module pkg.mod; "from mod import f" imports mod
-            targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in known else base
-                       for a in node.names]
+            targets = [
+                f"{base}.{a.name}" if f"{base}.{a.name}" in known else base for a in node.names
+            ]
         else:
             continue
         for t in targets:

@@ -1,1 +1,6 @@
-"""The analytical microgrid model, FFC design and small-signal analysis (paper Secs. II-III)."""
+"""The analytical microgrid model, FFC design, small-signal analysis and Table I (paper
+Secs. II-III).
+
+Layer rule: imports :mod:`orchestrator.cosim` and :mod:`orchestrator.microgrid` (never
+``studies``).
+"""

@@ -85,7 +85,7 @@ class AggregateParams:
     @classmethod
     def from_fmus(cls) -> AggregateParams:
         """Read the Table II defaults from the built FMUs' start values (one source)."""
-        from orchestrator import fmus
+        from orchestrator.cosim import fmus
 
         sg = fmus.start_values("SynchronousGenerator")
         ig = fmus.start_values("InverterGenerator")

@@ -27,10 +27,13 @@ from functools import cache
 import control
 import numpy as np
 
-from orchestrator import fmus, network
-from orchestrator.analysis.mgmodel import OperationModel, operation_model
+from orchestrator.analysis.mgmodel import OperationModel, operation_model, power_flow_dpl
+from orchestrator.cosim import fmus
+from orchestrator.microgrid import network
 
 __all__ = [
+    "simulate",
+    "sets_for",
     "FfcDesignResult",
     "reduced_p",
     "design",
@@ -159,9 +162,7 @@ def operation_states(model, start, operations):
 
 def static_dpl(model, before, after, case: int = 2) -> float:
     """Delta P_L (loads plus losses) from the power flows before and after the operation,
-    with the DG controls of the model (:func:`orchestrator.analysis.report.power_flow_dpl`)."""
-    from orchestrator.analysis.report import power_flow_dpl
-
+    with the DG controls of the model (:func:`orchestrator.analysis.mgmodel.power_flow_dpl`)."""
     return float(power_flow_dpl(model, before, after, case)["dpl"])
 
 
@@ -179,8 +180,8 @@ def _operation(before, after, case, label):
 
 
 def network_model():
-    """The test microgrid's network model (shared with :mod:`orchestrator.microgrid`)."""
-    from orchestrator.microgrid import test_microgrid
+    """The test microgrid's network model (shared with :mod:`orchestrator.microgrid.builder`)."""
+    from orchestrator.microgrid.builder import test_microgrid
 
     return test_microgrid()
 
@@ -204,8 +205,9 @@ def _design_cached(before, after, case, load_model, order, error, label) -> FfcD
 
 
 def design_for_scenario(scn):
-    """The ``ffc_sets(system, k, op)`` callback :func:`orchestrator.microgrid.build` uses."""
-    from orchestrator.microgrid import start_topology
+    """The ``ffc_sets(system, k, op)`` callback that
+    :func:`orchestrator.microgrid.builder.build` takes."""
+    from orchestrator.microgrid.builder import start_topology
 
     model = network_model()
     start = start_topology(model, scn.start_topology)
@@ -225,3 +227,32 @@ def design_for_scenario(scn):
         return res.S, res.H
 
     return ffc_sets
+
+
+def simulate(scn, out=None, progress: bool = False):
+    """Build and run one scenario, its case-1 FFC sets designed here.
+
+    The microgrid builder takes the FFC sets as data (it does not import the analysis); this
+    is the one place that designs them for a run.
+
+    Parameters
+    ----------
+    scn : orchestrator.microgrid.scenario.Scenario
+    out : path, optional
+        Receives results.parquet (and error.json if an FMU failed).
+    progress : bool
+        Progress bar on the terminal.
+
+    Returns
+    -------
+    orchestrator.cosim.master.Result
+    """
+    from orchestrator.microgrid import builder
+
+    return builder.run(scn, out=out, progress=progress, ffc_sets=sets_for(scn))
+
+
+def sets_for(scn):
+    """The ``ffc_sets`` argument of :func:`orchestrator.microgrid.builder.build` for a
+    scenario: :func:`design_for_scenario` in case 1, None (no FFC) otherwise."""
+    return design_for_scenario(scn) if scn.case == 1 else None

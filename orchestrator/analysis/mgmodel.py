@@ -8,7 +8,7 @@ For one switch operation (topology B -> topology A) around the power flow of B:
   restricted to the nodes energized after, minus the current that loads of newly energized
   nodes draw at V0 (their voltage is taken as that of the live side of the closing switch);
 * the DG models A_DG, B_DG, C_DG, D_DG (5)-(6) from the DG FMUs' Model Exchange interface
-  (:func:`orchestrator.linearize.linearize`): inputs the terminal voltage, outputs the Norton
+  (:func:`orchestrator.cosim.linearize.linearize`): inputs the terminal voltage, outputs the Norton
   current (D_DG is the Norton admittance the Network folds in);
 * ``D_L`` (7): the ZIP loads' current Jacobian at V0;
 * ``Z`` (8), ``K_X``, ``K_I`` (10)-(11), ``A_MG``, ``B_MG`` (12), the COI row (13) and
@@ -26,11 +26,16 @@ from functools import cache
 
 import control
 import numpy as np
+from scipy import optimize
 
-from orchestrator import fmus, network
-from orchestrator.linearize import Linearization, linearize
+from orchestrator.cosim import fmus
+from orchestrator.cosim.linearize import Linearization, linearize
+from orchestrator.microgrid import network
+from orchestrator.microgrid.network import admittance_matrix, load_current
 
 __all__ = [
+    "droop_shares",
+    "power_flow_dpl",
     "OperationModel",
     "operation_model",
     "admittance_matrix",
@@ -65,38 +70,6 @@ def _vec(v: np.ndarray) -> np.ndarray:
 
 def _cplx(x: np.ndarray) -> np.ndarray:
     return x[0::2] + 1j * x[1::2]
-
-
-def admittance_matrix(model: network.NetworkModel, closed) -> np.ndarray:
-    """Complex bus admittance matrix of every node for a switch state (lines, charging)."""
-    idx = model.node_index()
-    sw_of = {s.branch: k for k, s in enumerate(model.switches)}
-    y = np.zeros((len(model.nodes), len(model.nodes)), dtype=complex)
-    for b in model.branches:
-        if not b.in_service or (b.name in sw_of and not closed[sw_of[b.name]]):
-            continue
-        i, j = idx[b.from_node], idx[b.to_node]
-        ys = 1.0 / complex(b.r, b.x)
-        ysh = 0.5j * b.b
-        y[i, i] += ys + ysh
-        y[j, j] += ys + ysh
-        y[i, j] -= ys
-        y[j, i] -= ys
-    return y
-
-
-def load_current(model: network.NetworkModel, v: np.ndarray, scale: float = 1.0) -> np.ndarray:
-    """ZIP load currents as injections (negative of consumption), per node."""
-    out = np.zeros(len(model.nodes), dtype=complex)
-    for k, n in enumerate(model.nodes):
-        if v[k] == 0 or (n.p0 == 0 and n.q0 == 0):
-            continue
-        m = abs(v[k])
-        zp, ip, pp = n.zip_p
-        zq, iq, pq = n.zip_q
-        s = scale * complex(n.p0 * (zp * m * m + ip * m + pp), n.q0 * (zq * m * m + iq * m + pq))
-        out[k] = -np.conj(s / v[k])
-    return out
 
 
 def load_jacobian(model: network.NetworkModel, v: np.ndarray, scale: float = 1.0) -> np.ndarray:
@@ -234,7 +207,7 @@ def operation_model(
     OperationError
         If the operation does not change the topology, or leaves a DG de-energized.
     """
-    from orchestrator import microgrid
+    from orchestrator.microgrid import builder as microgrid
 
     before, after = tuple(bool(x) for x in before), tuple(bool(x) for x in after)
     check_operation(model, before, after, label)
@@ -382,3 +355,96 @@ def operation_model(
         coi_angle=coi_angle,
         pf_before=pf,
     )
+
+
+def droop_shares(model, case: int = 2) -> np.ndarray:
+    """Each DG's share of a steady load change with the SFC open: its PFC droop gain.
+
+    SG g: r_g / m, IG i: r_i / n (r = S_rated / S_base), normalized; the inertia emulation
+    K s / (T_f s + 1) has no steady-state gain.
+    """
+    from orchestrator.microgrid.builder import CASE_PARAMETERS
+
+    m = (
+        CASE_PARAMETERS[case]
+        .get("SynchronousGenerator", {})
+        .get("m", fmus.start_values("SynchronousGenerator")["m"])
+    )
+    n = (
+        CASE_PARAMETERS[case]
+        .get("InverterGenerator", {})
+        .get("n", fmus.start_values("InverterGenerator")["n"])
+    )
+    g = np.array([(1 / m if d.kind == "synchronous" else 1 / n) * d.s_rated_mva for d in model.dgs])
+    return g / g.sum()
+
+
+def power_flow_dpl(model, before, after, case: int = 2) -> dict:
+    """Delta P_L(inf) as the difference of two power flows, with the DG controls of the model.
+
+    Before: :func:`orchestrator.microgrid.builder.operating_point` (the co-simulation's start).
+    After: a power flow of the topology after the operation in which every SG holds the
+    |V| of the flow before (its AVR), every IG its reactive output Q0 (the IGs run in PQ
+    mode in the microgrid, ``microgrid.MICROGRID_PARAMETERS``) and the DGs share the change
+    of total output by their droop gains (:func:`droop_shares`); the first SG keeps its
+    angle.  Solved with ``scipy.optimize.root`` on the node voltages and the change of total
+    output.  Delta P_L (loads plus losses) is that change.
+
+    (ffc's ``static_dpl`` holds every DG's |V| instead; for an operation that closes a loop
+    between two IGs that circulates reactive power the co-simulation does not have.)
+
+    Raises
+    ------
+    OperationError
+        If either power flow has no solution.
+    """
+    from orchestrator.microgrid import builder as microgrid
+
+    check_operation(model, before, after)
+    try:
+        pf0 = microgrid.operating_point(model, tuple(before))
+    except RuntimeError as exc:
+        raise OperationError(f"no power-flow solution before the operation: {exc}") from exc
+    idx = model.node_index()
+    sel = np.flatnonzero(network.energized_nodes(model, after))
+    ya_full = admittance_matrix(model, after)
+    y = ya_full[np.ix_(sel, sel)]
+    v_init = pf0.v.copy()
+    for _ in range(len(model.nodes)):  # newly energized nodes: a live neighbour's voltage
+        todo = [k for k in sel if v_init[k] == 0]
+        if not todo:
+            break
+        for k in todo:
+            nb = [j for j in np.flatnonzero(ya_full[k]) if j != k and v_init[j] != 0]
+            if nb:
+                v_init[k] = v_init[nb[0]]
+    pos = {k: i for i, k in enumerate(sel)}
+    dg_pos = [pos[idx[d.node]] for d in model.dgs]
+    share = droop_shares(model, case)
+    ang0 = float(np.angle(pf0.v[idx[model.dgs[0].node]]))
+    n = len(sel)
+
+    def residual(x):
+        v, dp = x[:n] + 1j * x[n : 2 * n], x[2 * n]
+        vf = np.zeros(len(model.nodes), dtype=complex)
+        vf[sel] = v
+        inet = y @ v - load_current(model, vf)[sel]
+        r = np.concatenate([inet.real, inet.imag])
+        for k, d in enumerate(model.dgs):
+            i = dg_pos[k]
+            s = v[i] * np.conj(inet[i])
+            r[i] = s.real - (pf0.p_dg[k] + share[k] * dp)
+            if d.kind == "synchronous":
+                r[n + i] = abs(v[i]) - abs(pf0.v[idx[d.node]])
+            else:
+                r[n + i] = s.imag - pf0.q_dg[k]
+        return np.concatenate([r, [np.angle(v[dg_pos[0]]) - ang0]])
+
+    x0 = np.concatenate([v_init[sel].real, v_init[sel].imag, [0.0]])
+    sol = optimize.root(residual, x0, method="hybr", options={"xtol": 1e-13})
+    res = float(np.max(np.abs(residual(sol.x))))
+    if not sol.success or res > 1e-8:
+        raise OperationError(
+            f"no power-flow solution after the operation (residual {res:.1e}): {sol.message}"
+        )
+    return {"dpl": float(sol.x[2 * n]), "residual": res}

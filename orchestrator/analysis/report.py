@@ -41,10 +41,9 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from scipy import optimize
 
 from orchestrator.analysis import aggregate as ag
-from orchestrator.analysis.mgmodel import check_operation
+from orchestrator.analysis.mgmodel import check_operation, droop_shares, power_flow_dpl
 
 __all__ = [
     "BAND",
@@ -99,13 +98,13 @@ def microgrid_params(model=None) -> ag.AggregateParams:
     Parameters
     ----------
     model : NetworkModel, optional
-        Default: :func:`orchestrator.network.build_test_microgrid`.
+        Default: :func:`orchestrator.microgrid.network.build_test_microgrid`.
 
     Returns
     -------
     AggregateParams
     """
-    from orchestrator import network
+    from orchestrator.microgrid import network
 
     model = model or network.build_test_microgrid()
     p = ag.AggregateParams.from_fmus()
@@ -174,101 +173,6 @@ def norm_rows(p: ag.AggregateParams, reading: str, delays=DELAYS) -> list[dict]:
 # Delta P_L(inf): the linear model against two power flows
 
 
-def droop_shares(model, case: int = 2) -> np.ndarray:
-    """Each DG's share of a steady load change with the SFC open: its PFC droop gain.
-
-    SG g: r_g / m, IG i: r_i / n (r = S_rated / S_base), normalized; the inertia emulation
-    K s / (T_f s + 1) has no steady-state gain.
-    """
-    from orchestrator import fmus
-    from orchestrator.microgrid import CASE_PARAMETERS
-
-    m = (
-        CASE_PARAMETERS[case]
-        .get("SynchronousGenerator", {})
-        .get("m", fmus.start_values("SynchronousGenerator")["m"])
-    )
-    n = (
-        CASE_PARAMETERS[case]
-        .get("InverterGenerator", {})
-        .get("n", fmus.start_values("InverterGenerator")["n"])
-    )
-    g = np.array([(1 / m if d.kind == "synchronous" else 1 / n) * d.s_rated_mva for d in model.dgs])
-    return g / g.sum()
-
-
-def power_flow_dpl(model, before, after, case: int = 2) -> dict:
-    """Delta P_L(inf) as the difference of two power flows, with the DG controls of the model.
-
-    Before: :func:`orchestrator.microgrid.operating_point` (the co-simulation's start).
-    After: a power flow of the topology after the operation in which every SG holds the
-    |V| of the flow before (its AVR), every IG its reactive output Q0 (the IGs run in PQ
-    mode in the microgrid, ``microgrid.MICROGRID_PARAMETERS``) and the DGs share the change
-    of total output by their droop gains (:func:`droop_shares`); the first SG keeps its
-    angle.  Solved with ``scipy.optimize.root`` on the node voltages and the change of total
-    output.  Delta P_L (loads plus losses) is that change.
-
-    (ffc's ``static_dpl`` holds every DG's |V| instead; for an operation that closes a loop
-    between two IGs that circulates reactive power the co-simulation does not have.)
-
-    Raises
-    ------
-    OperationError
-        If either power flow has no solution.
-    """
-    from orchestrator import microgrid, network
-    from orchestrator.analysis.mgmodel import OperationError, admittance_matrix, load_current
-
-    check_operation(model, before, after)
-    try:
-        pf0 = microgrid.operating_point(model, tuple(before))
-    except RuntimeError as exc:
-        raise OperationError(f"no power-flow solution before the operation: {exc}") from exc
-    idx = model.node_index()
-    sel = np.flatnonzero(network.energized_nodes(model, after))
-    ya_full = admittance_matrix(model, after)
-    y = ya_full[np.ix_(sel, sel)]
-    v_init = pf0.v.copy()
-    for _ in range(len(model.nodes)):  # newly energized nodes: a live neighbour's voltage
-        todo = [k for k in sel if v_init[k] == 0]
-        if not todo:
-            break
-        for k in todo:
-            nb = [j for j in np.flatnonzero(ya_full[k]) if j != k and v_init[j] != 0]
-            if nb:
-                v_init[k] = v_init[nb[0]]
-    pos = {k: i for i, k in enumerate(sel)}
-    dg_pos = [pos[idx[d.node]] for d in model.dgs]
-    share = droop_shares(model, case)
-    ang0 = float(np.angle(pf0.v[idx[model.dgs[0].node]]))
-    n = len(sel)
-
-    def residual(x):
-        v, dp = x[:n] + 1j * x[n : 2 * n], x[2 * n]
-        vf = np.zeros(len(model.nodes), dtype=complex)
-        vf[sel] = v
-        inet = y @ v - load_current(model, vf)[sel]
-        r = np.concatenate([inet.real, inet.imag])
-        for k, d in enumerate(model.dgs):
-            i = dg_pos[k]
-            s = v[i] * np.conj(inet[i])
-            r[i] = s.real - (pf0.p_dg[k] + share[k] * dp)
-            if d.kind == "synchronous":
-                r[n + i] = abs(v[i]) - abs(pf0.v[idx[d.node]])
-            else:
-                r[n + i] = s.imag - pf0.q_dg[k]
-        return np.concatenate([r, [np.angle(v[dg_pos[0]]) - ang0]])
-
-    x0 = np.concatenate([v_init[sel].real, v_init[sel].imag, [0.0]])
-    sol = optimize.root(residual, x0, method="hybr", options={"xtol": 1e-13})
-    res = float(np.max(np.abs(residual(sol.x))))
-    if not sol.success or res > 1e-8:
-        raise OperationError(
-            f"no power-flow solution after the operation (residual {res:.1e}): {sol.message}"
-        )
-    return {"dpl": float(sol.x[2 * n]), "residual": res}
-
-
 _OM_CACHE: dict = {}
 
 
@@ -321,8 +225,8 @@ def operation_rows(
         ``rel_diff``, ``abs_diff`` (linear minus power flow), ``dpl_static_ffc``,
         ``p_reduction_error_order4`` [pu], ``pf_residual``.
     """
-    from orchestrator import network
     from orchestrator.analysis import ffc
+    from orchestrator.microgrid import network
 
     model = model or ffc.network_model()
     tops = network.topologies(model)
@@ -361,7 +265,7 @@ _RUN_CACHE: dict = {}
 
 
 def _single_event(quick: bool):
-    from orchestrator import scenario
+    from orchestrator.microgrid import scenario
 
     scn = scenario.shipped("single_event")
     if quick:  # TSW4 only, stopped at 12 s
@@ -377,12 +281,12 @@ def tsw4_run(case: int, load_model: str = "network", quick: bool = True):
     ``quick``: TSW4 only, stopped at 12 s, window [5, 12] s; otherwise the whole study
     (TSW4 at 5 s, SSW1 at 15 s, 25 s) with the TSW4 window [5, 15] s.
     """
-    from orchestrator import microgrid
+    from orchestrator.analysis import ffc
 
     scn, window = _single_event(quick)
     key = (case, load_model if case == 1 else None, quick)
     if key not in _RUN_CACHE:
-        res = microgrid.run(scn.with_changes(case=case, ffc__load_model=load_model))
+        res = ffc.simulate(scn.with_changes(case=case, ffc__load_model=load_model))
         if not res.ok:
             raise RuntimeError(f"co-simulation case {case} ({load_model}) failed: {res.error}")
         _RUN_CACHE[key] = res.data
@@ -401,7 +305,7 @@ def load_model_study(quick: bool = False, progress: bool = False) -> list[dict]:
         ``case``, ``load_model``, ``df_pk_hz``, ``df_rms_hz``, ``cut_df_pk_pct``,
         ``cut_df_rms_pct``, ``rank``, ``stop_time_s``, ``window``.
     """
-    from orchestrator import metrics
+    from orchestrator.microgrid import metrics
 
     runs = [(2, "-")] + [(1, lm) for lm in (("network",) if quick else FFC_LOAD_MODELS)]
     rows = []

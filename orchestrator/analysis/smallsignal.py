@@ -18,9 +18,9 @@ import numpy as np
 import pandas as pd
 from scipy.linalg import expm
 
-from orchestrator import fmus
 from orchestrator.analysis.mgmodel import OperationModel
-from orchestrator.linearize import linearize
+from orchestrator.cosim import fmus
+from orchestrator.cosim.linearize import linearize
 
 __all__ = ["supervisor_linearization", "closed_loop", "nrmse"]
 
@@ -167,9 +167,10 @@ def compare_operation(
         (``df``, ``P_M``, ``P_IG``, ``P_L``), and per signal the NRMSE and the extreme
         values (nadir or peak) of both with their relative difference.
     """
-    from orchestrator import microgrid, scenario
     from orchestrator.analysis import ffc
     from orchestrator.analysis.mgmodel import operation_model
+    from orchestrator.microgrid import builder as microgrid
+    from orchestrator.microgrid import scenario
 
     model = ffc.network_model()
     step = scenario.DEFAULT_STEP if step is None else step
@@ -184,7 +185,7 @@ def compare_operation(
             "operation": [{"time": t_op, "switch": switch, "action": action, "ffc": False}],
         }
     )
-    res = microgrid.run(scn)
+    res = ffc.simulate(scn)
     if not res.ok:
         raise RuntimeError(f"co-simulation of {action} {switch} failed: {res.error}")
     d = res.data

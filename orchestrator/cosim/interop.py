@@ -1,0 +1,334 @@
+"""Interoperability: SSP 1.0 systems and their events for other tools, and libcosim runs.
+
+:func:`orchestrator.studies.export.export_ssp` writes the microgrid of a scenario (10
+components with their start values, every connection, communication delays as SSP
+annotations) as ``OUT/SystemStructure.ssd`` with the FMUs in ``OUT/resources/``, optionally
+zipped as ``OUT.ssp``.  :func:`load_ssp`
+reads it back for our master; :func:`run_libcosim` runs it with libcosim (libcosimpy).
+
+What an SSP cannot carry
+------------------------
+SSP 1.0 describes structure, not a run: it has no element for *events*.  The switch states
+at t = 0 are start values (parameter bindings) of the Network component, but the scenario's
+switch operations are written next to the SSD, to ``OUT/events.json``::
+
+    [{"time": 5.0, "component": "net", "variable": "sw[11]", "value": true}, ...]
+
+(``variable`` may also be an object ``{name: value}`` of variables set together; ``value`` is
+then null).  :func:`read_events` turns the file back into :class:`~orchestrator.cosim.master.Event`;
+another tool applies them at their exact times, as :func:`run_libcosim` does with libcosim's
+override manipulator.  Communication delays are connection annotations
+(``org.mgcosim.link``, see :mod:`orchestrator.cosim.ssp`) that libcosim ignores: libcosim runs the
+zero-delay system.  Continuous disturbance signals (RegD load, PV profiles) are not exported
+either; :func:`~orchestrator.studies.export.export_ssp` refuses a scenario that has them.
+
+How libcosim's fixed-step (Jacobi) algorithm runs, and what our master does to agree
+-----------------------------------------------------------------------------------
+Read off every FMI call and value libcosim 0.11 (libcosimpy 0.0.6) makes on this system
+(through a forwarding FMU that logs each call, wrapped around the project's binaries):
+
+* initialization: each FMU gets its Real *parameter* bindings in the instantiated state,
+  then ``fmi2SetupExperiment(t0 = 0, no stop time)`` and ``fmi2EnterInitializationMode``;
+  then N = 10 (the number of FMUs) passes of set / get / transfer in initialization mode,
+  the first pass also setting the bindings of inputs (``V_re``, ``I_re[k]``, ``sw[k]``, ...);
+  then ``fmi2ExitInitializationMode``, a get and a transfer.  Our master sets every start
+  value before ``fmi2EnterInitializationMode`` and makes 2 passes.  On this system both end
+  in the same state to the last bit (the DG and Supervisor states follow from parameters,
+  the Network has none): the inputs of the first step are bitwise equal.
+* a step from t_k: every FMU gets the values transferred after the previous step, plus any
+  override the manipulator applies at this step (``step_commencing``), then
+  ``fmi2DoStep(t_k, t_{k+1} - t_k)``; outputs are read and transferred after all steps.
+  Time is an integer count of nanoseconds: ``t_k = k h`` correctly rounded (``1.001``, not
+  ``1001 * 0.001 = 1.0010000000000001``), and the step size passed is the difference of two
+  such points.
+* our Jacobi ordering at t_k reads every link source, sets every input and steps: the same
+  transfers.  For bitwise agreement the master (a) puts its grid on the same nanosecond
+  clock and (b) sets an external event at t together with the inputs, after the link
+  sources are read (set before them, the Network's direct-feedthrough voltages already
+  show a switch operation at t and the generators see it one step earlier than in libcosim).
+* a direct-feedthrough output that libcosim's observer samples at t_{k+1} (``sup.f_coi``,
+  computed from the speeds the Supervisor was given at t_k) is the value our master records
+  at t_k, read after the inputs at t_k are set: a comparison shifts libcosim's series by one
+  step.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from orchestrator.cosim import ssp
+from orchestrator.cosim.master import Component, Connection, Event, Master
+
+__all__ = [
+    "load_ssp",
+    "read_events",
+    "write_events",
+    "run_libcosim",
+    "run_master",
+    "EVENTS_FILE",
+]
+
+#: name of the events file next to ``SystemStructure.ssd``
+EVENTS_FILE = "events.json"
+
+
+def write_events(path: str | os.PathLike, events: Sequence[Event]) -> Path:
+    """Write events as JSON (a list of ``time, component, variable, value`` objects).
+
+    Parameters
+    ----------
+    path : path-like
+        File to write.
+    events : sequence of Event
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(path)
+    rows = [
+        {
+            "time": float(e.time),
+            "component": e.component,
+            "variable": e.variable,
+            "value": e.value,
+        }
+        for e in sorted(events)
+    ]
+    path.write_text(json.dumps(rows, indent=2) + "\n")
+    return path
+
+
+def read_events(path: str | os.PathLike) -> list[Event]:
+    """Read an events file written by :func:`write_events`.
+
+    Parameters
+    ----------
+    path : path-like
+        The JSON file, or the folder of an exported SSP holding ``events.json``.
+
+    Returns
+    -------
+    list of Event
+        Sorted by time.
+
+    Raises
+    ------
+    ValueError
+        If an entry lacks a field or has a non-finite time.
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / EVENTS_FILE
+    rows = json.loads(path.read_text())
+    if not isinstance(rows, list):
+        raise ValueError(f"{path}: expected a JSON list of events")
+    out = []
+    for k, r in enumerate(rows):
+        missing = [f for f in ("time", "component", "variable") if f not in r]
+        if missing:
+            raise ValueError(f"{path}: event {k} has no {', '.join(missing)}")
+        t = float(r["time"])
+        if not math.isfinite(t):
+            raise ValueError(f"{path}: event {k}: time = {r['time']!r} is not finite")
+        out.append(Event(t, str(r["component"]), r["variable"], r.get("value")))
+    return sorted(out)
+
+
+def load_ssp(path: str | os.PathLike) -> tuple[list[Component], list[Connection], float | None]:
+    """Read an SSP (folder, ``.ssd`` or ``.ssp``) for our master.
+
+    Parameters
+    ----------
+    path : path-like
+
+    Returns
+    -------
+    components : list of Component
+        Sources resolved against the SSD's folder.
+    connections : list of Connection
+        With their link models (delays) from the annotations.
+    step : float or None
+        The fixed step of the DefaultExperiment annotation.
+    """
+    s = ssp.read_ssd(path)
+    return s.components, s.connections, s.step
+
+
+def run_master(
+    components: Sequence[Component],
+    connections: Sequence[Connection],
+    step: float,
+    stop_time: float,
+    events: Sequence[Event] = (),
+    record: Sequence[tuple[str, str]] = (("sup", "f_coi"),),
+    ordering: str = "jacobi",
+):
+    """Run our master on a system; returns its :class:`~orchestrator.cosim.master.Result`.
+
+    Parameters
+    ----------
+    components, connections : sequence
+    step : float
+    stop_time : float
+    events : sequence of Event
+    record : sequence of (component, variable)
+    ordering : {"jacobi", "feedthrough"}
+    """
+    m = Master(components, connections, step=step, ordering=ordering, record=list(record))
+    return m.run(stop_time, list(events))
+
+
+def _step_index(t: float, step: float, what: str) -> int:
+    k = round(t / step)
+    if abs(k * step - t) > 1e-9 * max(step, abs(t)):
+        raise ValueError(f"{what} at t = {t!r} is not on the step grid (h = {step!r})")
+    return int(k)
+
+
+def run_libcosim(
+    ssp_dir: str | os.PathLike,
+    stop_time: float,
+    step: float,
+    events: Sequence[Event] = (),
+    observe: Sequence[tuple[str, str]] = (("sup", "f_coi"),),
+) -> pd.DataFrame:
+    """Run an SSP with libcosim's fixed-step algorithm and sample variables at every step.
+
+    Parameters
+    ----------
+    ssp_dir : path-like
+        Folder with ``SystemStructure.ssd`` (or a ``.ssd`` / ``.ssp`` file).  Its
+        DefaultExperiment annotation sets the step and ``numWorkerThreads="0"`` (inline).
+    stop_time : float
+        Seconds; a whole number of steps.
+    step : float
+        Must equal the SSD's step (checked against the run's time points).
+    events : sequence of Event
+        Values set at exact step times through an override manipulator: the value reaches
+        the FMU with the inputs of the step from ``event.time``.  An override stays in force
+        (libcosim sets it again at every later step).  Events at ``t >= stop_time`` are
+        ignored; an event at t = 0 takes effect at the first step, after initialization.
+    observe : sequence of (component, variable)
+        Real, Integer or Boolean variables.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Index ``time`` (s) = 0, h, ..., stop_time; one column ``"comp.var"`` per observed
+        variable: the value libcosim read after the initialization (t = 0) and after each
+        step (its observers' samples).
+
+    Raises
+    ------
+    ValueError
+        For an unknown component or variable, an event off the step grid, or a step that
+        does not match the SSD's.
+    RuntimeError
+        If libcosim fails to load or to step (with its last error message).
+    """
+    from libcosimpy._internal import get_last_error_message
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimManipulator import CosimManipulator
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    path = Path(ssp_dir)
+    try:
+        ex = CosimExecution.from_ssp_file(str(path))
+    except AssertionError as exc:
+        raise RuntimeError(f"libcosim could not load {path}: {get_last_error_message()}") from exc
+    h_ns = round(step * 1e9)
+    n_steps = _step_index(stop_time, step, "stop_time")
+    slaves = {s.name.decode(): s.index for s in ex.slave_infos()}
+    kinds = {
+        0: CosimVariableType.REAL,
+        1: CosimVariableType.INTEGER,
+        2: CosimVariableType.STRING,
+        3: CosimVariableType.BOOLEAN,
+    }
+    variables: dict[str, dict[str, tuple[int, CosimVariableType]]] = {}
+
+    def lookup(comp: str, var: str) -> tuple[int, int, CosimVariableType]:
+        if comp not in slaves:
+            raise ValueError(f"no component {comp!r} in {path} (have {sorted(slaves)})")
+        if comp not in variables:
+            variables[comp] = {
+                v.name.decode(): (v.reference, kinds[v.type])
+                for v in ex.slave_variables(slaves[comp])
+            }
+        if var not in variables[comp]:
+            raise ValueError(f"component {comp!r} has no variable {var!r}")
+        ref, vtype = variables[comp][var]
+        return slaves[comp], ref, vtype
+
+    targets = [lookup(c, v) for c, v in observe]
+    for _, _, vtype in targets:
+        if vtype not in (
+            CosimVariableType.REAL,
+            CosimVariableType.INTEGER,
+            CosimVariableType.BOOLEAN,
+        ):
+            raise ValueError(f"cannot observe a variable of type {vtype.name}")
+    observer = CosimObserver.create_last_value()
+    ex.add_observer(observer)
+    manipulator = CosimManipulator.create_override()
+    ex.add_manipulator(manipulator)
+
+    # what each event sets, grouped by the step it takes effect at
+    pending: dict[int, list[tuple[int, int, CosimVariableType, object]]] = {}
+    for e in sorted(events):
+        k = _step_index(e.time, step, f"event {e.component}.{e.variable}")
+        if k >= n_steps:
+            continue
+        items = e.variable.items() if isinstance(e.variable, dict) else [(e.variable, e.value)]
+        for name, value in items:
+            pending.setdefault(k, []).append((*lookup(e.component, name), value))
+
+    def sample() -> list[float]:
+        row = []
+        for idx, ref, vtype in targets:
+            if vtype == CosimVariableType.REAL:
+                row.append(observer.last_real_values(idx, [ref])[0])
+            elif vtype == CosimVariableType.INTEGER:
+                row.append(float(observer.last_integer_values(idx, [ref])[0]))
+            else:
+                row.append(float(observer.last_boolean_values(idx, [ref])[0]))
+        return row
+
+    def apply(k: int) -> None:
+        for idx, ref, vtype, value in pending.get(k, []):
+            if vtype == CosimVariableType.REAL:
+                ok = manipulator.slave_real_values(idx, [ref], [float(value)])
+            elif vtype == CosimVariableType.INTEGER:
+                ok = manipulator.slave_integer_values(idx, [ref], [int(value)])
+            else:
+                ok = manipulator.slave_boolean_values(idx, [ref], [bool(value)])
+            if not ok:
+                raise RuntimeError(f"libcosim override failed: {get_last_error_message()}")
+
+    rows = np.full((n_steps + 1, len(targets)), np.nan)
+    for k in range(n_steps):
+        apply(k)
+        if not ex.step(1):
+            raise RuntimeError(
+                f"libcosim step from t = {k * step:.6f} s failed: {get_last_error_message()}"
+            )
+        if k == 0 and ex.status().current_time != h_ns:
+            raise ValueError(
+                f"libcosim's step is {ex.status().current_time} ns, not step = {step!r}: the "
+                "SSD's FixedStepAlgorithm baseStepSize differs"
+            )
+        rows[k + 1] = sample()
+    cols = [f"{c}.{v}" for c, v in observe]
+    times = pd.Index(np.arange(n_steps + 1, dtype=np.int64) * h_ns / 1e9, name="time")
+    return pd.DataFrame(rows, index=times, columns=cols)

@@ -1,0 +1,824 @@
+"""The master algorithm: steps FMI 2.0 Co-Simulation FMUs with per-connection delays.
+
+The master knows nothing of microgrids: it takes components (an FMU and its start values),
+connections (output -> input, each with a :class:`~orchestrator.cosim.delays.LinkModel`), external
+events (a value set at an exact time) and continuous external signals, and steps them on a
+fixed communication step ``h`` whose grid is cut at every event time.
+
+Two orderings (DESIGN.md section 4):
+
+``"jacobi"``
+    At each communication point every output is read, then every input is set, then every
+    FMU steps.  A direct-feedthrough output (the Network's voltages) is then one step behind
+    the inputs it depends on; this is what libcosim's fixed-step algorithm does.
+``"feedthrough"``
+    Outputs that depend on states only are read first; each FMU's inputs are set as soon as
+    their sources are known; direct-feedthrough outputs are read after the inputs they depend
+    on (from ``<ModelStructure><Outputs dependencies>``).  The algebraic network is then
+    solved at the communication point itself.  A cycle of zero-delay feedthrough is an
+    algebraic loop and is refused.
+
+The hot path uses fmpy's raw ctypes functions on pre-allocated buffers.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import time as _time
+from collections import deque
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2CoSimulation,
+    fmi2StepFinishedTYPE,
+)
+
+from orchestrator.cosim.delays import DelayLine, LinkModel
+
+__all__ = [
+    "Component",
+    "Connection",
+    "Event",
+    "Signal",
+    "RotatingInput",
+    "SimulationError",
+    "Result",
+    "Master",
+    "ORDERINGS",
+]
+
+ORDERINGS = ("jacobi", "feedthrough")
+_STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal"}
+
+_libc = ctypes.CDLL(None)
+_libc.calloc.restype = ctypes.c_void_p
+_libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
+_libc.free.argtypes = [ctypes.c_void_p]
+
+
+@dataclass
+class Component:
+    """One FMU instance of the system."""
+
+    name: str
+    fmu: Path
+    start: dict[str, float | bool] = field(default_factory=dict)
+
+
+@dataclass
+class Connection:
+    """An output of one component feeding an input of another."""
+
+    src: str
+    src_var: str
+    dst: str
+    dst_var: str
+    link: LinkModel = field(default_factory=LinkModel)
+
+
+@dataclass(order=True)
+class Event:
+    """A value set on a component's variable at an exact time (input or tunable parameter).
+
+    ``variable`` may also be a dict ``{name: value}`` of variables of one type, set in one
+    FMI call (``value`` is then ignored).  Events at the same time apply in list order.
+    """
+
+    time: float
+    component: str = field(compare=False)
+    variable: str | dict = field(compare=False)
+    value: float | bool | None = field(compare=False, default=None)
+
+
+@dataclass
+class Signal:
+    """A continuous external input, ``function(t)`` evaluated at every communication point."""
+
+    component: str
+    variable: str
+    function: Callable[[float], float]
+
+
+@dataclass
+class RotatingInput:
+    """A phasor input (re, im) that turns at ``omega_b * rate`` rad/s between communication
+    points, ``rate`` being the output ``rate_source`` (for example the COI frequency deviation
+    in pu).  The master passes the phasor's time derivative with
+    ``fmi2SetRealInputDerivatives`` so the FMU extrapolates it within the step
+    (canInterpolateInputs): a phasor held in a frame fixed at f0 while the system runs off f0
+    would lag by omega_b * df * h at the end of each step."""
+
+    component: str
+    re: str
+    im: str
+    rate_source: tuple[str, str]
+    omega_b: float
+
+
+class SimulationError(RuntimeError):
+    """An FMU call failed: names the component, the call, the time and the status."""
+
+    def __init__(self, component: str, call: str, time: float, status: int, message: str):
+        self.component, self.call, self.time, self.status = component, call, time, status
+        self.message = message
+        super().__init__(
+            f"{component}: {call} at t = {time:.6f} s returned {_STATUS.get(status, status)}"
+            + (f": {message}" if message else "")
+        )
+
+    def to_dict(self) -> dict:
+        return {
+            "component": self.component,
+            "call": self.call,
+            "time": self.time,
+            "status": _STATUS.get(self.status, str(self.status)),
+            "message": self.message,
+        }
+
+
+@dataclass
+class Result:
+    """What a run produced: recorded values (time index), and the error if it failed."""
+
+    data: pd.DataFrame
+    error: SimulationError | None
+    steps: int
+    wall_time: float
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+_UNZIPPED: dict[str, str] = {}
+
+
+class _Unit:
+    """One FMU instance behind raw ctypes calls."""
+
+    def __init__(self, comp: Component):
+        self.name = comp.name
+        path = str(comp.fmu)
+        if not Path(path).is_file():
+            raise ValueError(f"component {comp.name}: FMU file {path} does not exist")
+        try:
+            self.md = read_model_description(path)
+        except Exception as exc:  # fmpy raises several kinds for a broken archive
+            raise ValueError(f"component {comp.name}: {path} is not a valid FMU: {exc}") from exc
+        if self.md.coSimulation is None:
+            raise ValueError(f"component {comp.name}: {path} has no Co-Simulation interface")
+        if path not in _UNZIPPED:
+            _UNZIPPED[path] = extract(path)
+        self.unzip = _UNZIPPED[path]
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.log: deque[str] = deque(maxlen=20)
+        self.fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self.unzip,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=comp.name,
+        )
+        raw = self.fmu._functions
+        self._get_real = raw["fmi2GetReal"]
+        self._set_real = raw["fmi2SetReal"]
+        self._set_bool = raw["fmi2SetBoolean"]
+        self._get_bool = raw["fmi2GetBoolean"]
+        self._do_step = raw["fmi2DoStep"]
+        self.raw = raw
+
+        def logger(env, name, status, category, message):
+            self.log.append(message.decode(errors="replace"))
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(lambda n, s: _libc.calloc(n, s))
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(lambda p: _libc.free(p))
+        cb.stepFinished = fmi2StepFinishedTYPE()
+        cb.componentEnvironment = None
+        self._cb = cb  # keep the callbacks alive as long as the instance
+        location = (Path(self.unzip) / "resources").as_uri()
+        self.c = raw["fmi2Instantiate"](
+            comp.name.encode(),
+            fmi2CoSimulation,
+            self.md.guid.encode(),
+            location.encode(),
+            ctypes.byref(cb),
+            0,
+            0,
+        )
+        if not self.c:
+            raise SimulationError(comp.name, "fmi2Instantiate", 0.0, 3, self.last_message())
+
+    def last_message(self) -> str:
+        return self.log[-1] if self.log else ""
+
+    def var(self, name: str):
+        try:
+            return self.vars[name]
+        except KeyError:
+            raise ValueError(f"component {self.name} has no variable {name!r}") from None
+
+    def check(self, status: int, call: str, t: float) -> None:
+        if status > 1:
+            raise SimulationError(self.name, call, t, status, self.last_message())
+
+    def set_value(self, name: str, value, t: float) -> None:
+        v = self.var(name)
+        ref = (ctypes.c_uint * 1)(v.valueReference)
+        if v.type == "Boolean":
+            st = self._set_bool(self.c, ref, 1, (ctypes.c_int * 1)(int(bool(value))))
+            self.check(st, f"fmi2SetBoolean({name})", t)
+        elif v.type == "Real":
+            st = self._set_real(self.c, ref, 1, (ctypes.c_double * 1)(float(value)))
+            self.check(st, f"fmi2SetReal({name})", t)
+        else:
+            st = self.raw["fmi2SetInteger"](self.c, ref, 1, (ctypes.c_int * 1)(int(value)))
+            self.check(st, f"fmi2SetInteger({name})", t)
+
+    def set_values(self, values: dict, t: float) -> None:
+        """Set several variables of one type in one FMI call."""
+        names = list(values)
+        types = {self.var(n).type for n in names}
+        if len(types) != 1:
+            raise ValueError(f"{self.name}: one event sets variables of types {sorted(types)}")
+        vtype = types.pop()
+        n = len(names)
+        refs = (ctypes.c_uint * n)(*[self.var(x).valueReference for x in names])
+        label = names[0] if n == 1 else f"{names[0]}, ... ({n} values)"
+        if vtype == "Real":
+            buf = (ctypes.c_double * n)(*[float(values[x]) for x in names])
+            self.check(self._set_real(self.c, refs, n, buf), f"fmi2SetReal({label})", t)
+        elif vtype == "Integer":
+            buf = (ctypes.c_int * n)(*[int(values[x]) for x in names])
+            self.check(
+                self.raw["fmi2SetInteger"](self.c, refs, n, buf), f"fmi2SetInteger({label})", t
+            )
+        else:
+            buf = (ctypes.c_int * n)(*[int(bool(values[x])) for x in names])
+            self.check(self._set_bool(self.c, refs, n, buf), f"fmi2SetBoolean({label})", t)
+
+    def get_value(self, name: str, t: float = 0.0):
+        v = self.var(name)
+        ref = (ctypes.c_uint * 1)(v.valueReference)
+        if v.type == "Boolean":
+            out = (ctypes.c_int * 1)()
+            self.check(self._get_bool(self.c, ref, 1, out), f"fmi2GetBoolean({name})", t)
+            return bool(out[0])
+        out = (ctypes.c_double * 1)()
+        self.check(self._get_real(self.c, ref, 1, out), f"fmi2GetReal({name})", t)
+        return out[0]
+
+    def feedthrough_inputs(self, output: str) -> set[str] | None:
+        """Inputs the output depends on directly; None means all of them."""
+        for unknown in self.md.outputs:
+            if unknown.variable.name == output:
+                if unknown.dependencies is None:
+                    return None
+                return {d.name for d in unknown.dependencies if d.causality == "input"}
+        return None  # a local or parameter read for recording: treat as feedthrough
+
+    def free(self) -> None:
+        if self.c:
+            try:
+                self.raw["fmi2Terminate"](self.c)
+            finally:
+                self.raw["fmi2FreeInstance"](self.c)
+                self.c = None
+
+
+class _Get:
+    """Read some Real variables of one unit into the bus."""
+
+    __slots__ = ("unit", "refs", "n", "ptr", "names", "sends", "bus_view")
+
+    def __init__(self, unit: _Unit, names: list[str], bus, offset: int, sends, bus_view):
+        self.unit = unit
+        self.names = names
+        self.n = len(names)
+        self.refs = (ctypes.c_uint * self.n)(*[unit.var(n).valueReference for n in names])
+        self.ptr = ctypes.cast(
+            ctypes.byref(bus, offset * ctypes.sizeof(ctypes.c_double)),
+            ctypes.POINTER(ctypes.c_double),
+        )
+        # delay lines fed by these outputs: (line, bus index); sent as soon as read
+        self.sends = sends
+        self.bus_view = bus_view
+
+    def __call__(self, t: float) -> None:
+        st = self.unit._get_real(self.unit.c, self.refs, self.n, self.ptr)
+        if st > 1:
+            self.unit.check(st, f"fmi2GetReal({', '.join(self.names)})", t)
+        for line, i in self.sends:
+            line.send(t, float(self.bus_view[i]))
+
+
+class _Set:
+    """Set a unit's linked Real inputs from the bus, delay lines and signals."""
+
+    __slots__ = (
+        "unit",
+        "refs",
+        "n",
+        "buf",
+        "view",
+        "bus_src",
+        "bus_dst",
+        "lines",
+        "signals",
+        "names",
+        "_bus",
+    )
+
+    def __init__(self, unit: _Unit, items: list[tuple[str, object]], bus_view: np.ndarray):
+        # items: (input name, source) with source an int (bus index), DelayLine or Signal
+        self.unit = unit
+        self.names = [name for name, _ in items]
+        self.n = len(items)
+        self.refs = (ctypes.c_uint * self.n)(*[unit.var(n).valueReference for n in self.names])
+        self.buf = (ctypes.c_double * self.n)()
+        self.view = np.frombuffer(self.buf, dtype=np.float64)
+        direct = [(k, s) for k, (_, s) in enumerate(items) if isinstance(s, int)]
+        self.bus_dst = np.array([k for k, _ in direct], dtype=np.intp)
+        self.bus_src = np.array([s for _, s in direct], dtype=np.intp)
+        self.lines = [(k, s) for k, (_, s) in enumerate(items) if isinstance(s, DelayLine)]
+        self.signals = [(k, s.function) for k, (_, s) in enumerate(items) if isinstance(s, Signal)]
+        self._bus = bus_view
+
+    def __call__(self, t: float) -> None:
+        if len(self.bus_src):
+            self.view[self.bus_dst] = self._bus[self.bus_src]
+        for k, line in self.lines:
+            self.view[k] = line.receive(t)
+        for k, fn in self.signals:
+            self.view[k] = fn(t)
+        st = self.unit._set_real(self.unit.c, self.refs, self.n, self.buf)
+        if st > 1:
+            self.unit.check(st, f"fmi2SetReal({', '.join(self.names)})", t)
+
+
+class _Rotate:
+    """Send the time derivative of rotating phasor inputs (after the inputs are set)."""
+
+    __slots__ = ("unit", "refs", "order", "buf", "src", "rate", "omega_b", "fn", "name", "_bus")
+
+    def __init__(self, unit: _Unit, rot: RotatingInput, src: tuple[int, int], rate: int, bus):
+        self.unit = unit
+        self.name = f"{rot.re}, {rot.im}"
+        self.refs = (ctypes.c_uint * 2)(
+            unit.var(rot.re).valueReference, unit.var(rot.im).valueReference
+        )
+        self.order = (ctypes.c_int * 2)(1, 1)
+        self.buf = (ctypes.c_double * 2)()
+        self.src, self.rate, self.omega_b = src, rate, rot.omega_b
+        self.fn = unit.raw["fmi2SetRealInputDerivatives"]
+        self._bus = bus
+
+    def __call__(self, t: float) -> None:
+        w = self.omega_b * self._bus[self.rate]
+        self.buf[0] = -w * self._bus[self.src[1]]
+        self.buf[1] = w * self._bus[self.src[0]]
+        st = self.fn(self.unit.c, self.refs, 2, self.order, self.buf)
+        if st > 1:
+            self.unit.check(st, f"fmi2SetRealInputDerivatives({self.name})", t)
+
+
+class Master:
+    """Co-simulation of connected FMUs on a fixed communication step.
+
+    Parameters
+    ----------
+    components : sequence of Component
+    connections : sequence of Connection
+        Real output -> Real input links; each carries its own delay/jitter/loss model.
+    step : float
+        Communication step h in seconds.
+    ordering : {"feedthrough", "jacobi"}
+    record : list of (component, variable), optional
+        What to record; default: every output of every component.
+    decimation : int
+        Record every n-th communication point.
+    signals : sequence of Signal, optional
+        Continuous external inputs.
+    progress : bool
+        Show a progress bar on the terminal (stderr).
+    rotating_inputs : sequence of RotatingInput, optional
+        Phasor inputs whose derivative is sent every step (input extrapolation).
+
+    Examples
+    --------
+    >>> from orchestrator.cosim.fmus import fmu_path
+    >>> m = Master([Component("sg", fmu_path("SynchronousGenerator"))], [], step=1e-3,
+    ...            record=[("sg", "omega")])
+    >>> r = m.run(0.01)
+    >>> r.ok, len(r.data)
+    (True, 11)
+    """
+
+    def __init__(
+        self,
+        components: Sequence[Component],
+        connections: Sequence[Connection],
+        step: float,
+        ordering: str = "feedthrough",
+        record: Sequence[tuple[str, str]] | None = None,
+        decimation: int = 1,
+        signals: Sequence[Signal] = (),
+        progress: bool = False,
+        rotating_inputs: Sequence[RotatingInput] = (),
+    ):
+        if not (math.isfinite(step) and step > 0):
+            raise ValueError(f"step = {step!r} must be finite and > 0")
+        if ordering not in ORDERINGS:
+            raise ValueError(f"ordering = {ordering!r} must be one of {ORDERINGS}")
+        if decimation < 1:
+            raise ValueError(f"decimation = {decimation!r} must be >= 1")
+        names = [c.name for c in components]
+        if len(set(names)) != len(names):
+            raise ValueError(f"component names must be unique, got {names}")
+        self.components = list(components)
+        self.connections = list(connections)
+        self.step = float(step)
+        self.ordering = ordering
+        self.decimation = int(decimation)
+        self.signals = list(signals)
+        self.rotating_inputs = list(rotating_inputs)
+        self.progress = progress
+        self._record = list(record) if record is not None else None
+        self.units: dict[str, _Unit] = {}
+
+    # ------------------------------------------------------------------ set-up
+    def _instantiate(self, t0: float) -> None:
+        for comp in self.components:
+            self.units[comp.name] = _Unit(comp)
+        for c in self.connections:
+            for who, var, causality in ((c.src, c.src_var, None), (c.dst, c.dst_var, "input")):
+                if who not in self.units:
+                    raise ValueError(f"connection {c}: unknown component {who!r}")
+                v = self.units[who].var(var)
+                if causality and v.causality != "input":
+                    raise ValueError(f"connection {c}: {who}.{var} is not an input")
+                if v.type != "Real":
+                    raise ValueError(f"connection {c}: {who}.{var} is not a Real")
+        for s in self.signals:
+            v = self.units[s.component].var(s.variable) if s.component in self.units else None
+            if v is None or v.causality != "input":
+                raise ValueError(f"signal {s.component}.{s.variable} is not an input")
+        for comp in self.components:
+            u = self.units[comp.name]
+            u.check(
+                u.raw["fmi2SetupExperiment"](u.c, 0, 0.0, t0, 0, 0.0), "fmi2SetupExperiment", t0
+            )
+            for name, value in comp.start.items():
+                u.set_value(name, value, t0)
+            u.check(u.raw["fmi2EnterInitializationMode"](u.c), "fmi2EnterInitializationMode", t0)
+
+    def _build(self) -> None:
+        """Allocate the bus and compile the per-step call plan."""
+        record = self._record
+        if record is None:
+            record = [
+                (n, v.name)
+                for n, u in self.units.items()
+                for v in u.md.modelVariables
+                if v.causality == "output" and v.type == "Real"
+            ]
+        for comp, var in record:
+            if comp not in self.units:
+                raise ValueError(f"record: unknown component {comp!r}")
+            if self.units[comp].var(var).type != "Real":
+                raise ValueError(f"record: {comp}.{var} is not a Real")
+        reads: dict[str, list[str]] = {n: [] for n in self.units}
+        for c in self.connections:
+            if c.src_var not in reads[c.src]:
+                reads[c.src].append(c.src_var)
+        for comp, var in record:
+            if var not in reads[comp]:
+                reads[comp].append(var)
+        for rot in self.rotating_inputs:
+            comp, var = rot.rate_source
+            if comp not in reads:
+                raise ValueError(f"rotating input: unknown component {comp!r}")
+            if var not in reads[comp]:
+                reads[comp].append(var)
+        index: dict[tuple[str, str], int] = {}
+        for n, names in reads.items():
+            for v in names:
+                index[(n, v)] = len(index)
+        self.bus = (ctypes.c_double * max(len(index), 1))()
+        self.bus_view = np.frombuffer(self.bus, dtype=np.float64)
+        self.index = index
+        self.record_cols = [f"{c}.{v}" for c, v in record]
+        self.record_idx = np.array([index[(c, v)] for c, v in record], dtype=np.intp)
+
+        # the source of each linked input
+        self.lines: list[tuple[Connection, DelayLine]] = []
+        sources: dict[str, list[tuple[str, object]]] = {n: [] for n in self.units}
+        for c in self.connections:
+            if c.link.is_ideal:
+                sources[c.dst].append((c.dst_var, index[(c.src, c.src_var)]))
+            else:
+                line = DelayLine(c.link, initial=math.nan)
+                self.lines.append((c, line))
+                sources[c.dst].append((c.dst_var, line))
+        for s in self.signals:
+            sources[s.component].append((s.variable, s))
+        for n, items in sources.items():
+            dst = [name for name, _ in items]
+            dup = {d for d in dst if dst.count(d) > 1}
+            if dup:
+                raise ValueError(f"component {n}: input(s) {sorted(dup)} are fed twice")
+
+        def make_get(n, names):
+            start = index[(n, names[0])]
+            idx = [index[(n, v)] for v in names]
+            assert idx == list(range(start, start + len(names)))  # bus slots are contiguous
+            sends = [
+                (line, i) for c, line in self.lines for i in [index[(c.src, c.src_var)]] if i in idx
+            ]
+            return _Get(self.units[n], names, self.bus, start, sends, self.bus_view)
+
+        # a plain read of everything (before initialization: fills the bus)
+        self.read_all = [make_get(n, names) for n, names in reads.items() if names]
+
+        plan: list[object] = []
+        if self.ordering == "jacobi":
+            # link sources are read before any input changes (the Jacobi lag); values read
+            # only for recording are read after, so a recorded input shows what was set
+            linked = {(c.src, c.src_var) for c in self.connections}
+            plan += [
+                make_get(n, [v for v in names if (n, v) in linked])
+                for n, names in reads.items()
+                if any((n, v) in linked for v in names)
+            ]
+            # external events are set here, with the inputs (after the link sources are read)
+            self._events_at = len(plan)
+            plan += [
+                _Set(self.units[n], items, self.bus_view) for n, items in sources.items() if items
+            ]
+            plan += [
+                make_get(n, [v for v in names if (n, v) not in linked])
+                for n, names in reads.items()
+                if any((n, v) not in linked for v in names)
+            ]
+        else:
+            self._events_at = 0  # events first: feedthrough outputs are read after them
+            plan = self._feedthrough_plan(reads, sources, index, make_get)
+        # the derivatives of rotating phasor inputs, from the values just read
+        feeds = {
+            (c.dst, c.dst_var): index[(c.src, c.src_var)]
+            for c in self.connections
+            if c.link.is_ideal
+        }
+        for rot in self.rotating_inputs:
+            try:
+                src = (feeds[(rot.component, rot.re)], feeds[(rot.component, rot.im)])
+            except KeyError:
+                raise ValueError(
+                    f"rotating input {rot.component}.{rot.re}/{rot.im} must be fed by "
+                    "zero-delay connections"
+                ) from None
+            plan.append(
+                _Rotate(
+                    self.units[rot.component],
+                    rot,
+                    src,
+                    index[tuple(rot.rate_source)],
+                    self.bus_view,
+                )
+            )
+        self.plan = plan
+
+    def _feedthrough_plan(self, reads, sources, index, make_get):
+        """Order gets and sets so each feedthrough output is read after its inputs."""
+        # which of a unit's reads wait for which of its inputs
+        waits: dict[tuple[str, str], set[str]] = {}
+        for n, names in reads.items():
+            inputs = {v.name for v in self.units[n].md.modelVariables if v.causality == "input"}
+            for v in names:
+                deps = self.units[n].feedthrough_inputs(v)
+                waits[(n, v)] = inputs if deps is None else deps
+        linked = {n: {name for name, _ in items} for n, items in sources.items()}
+        line_src = {id(line): index[(c.src, c.src_var)] for c, line in self.lines}
+        read_done: set[tuple[str, str]] = set()
+        set_done: set[str] = set()
+        plan: list[object] = []
+        pending_reads = {(n, v) for n, names in reads.items() for v in names}
+        while pending_reads or len(set_done) < sum(1 for i in sources.values() if i):
+            progress = False
+            # reads whose input dependencies are all set (or not linked at all)
+            for n, names in reads.items():
+                ready = [
+                    v
+                    for v in names
+                    if (n, v) in pending_reads
+                    and (n in set_done or not (waits[(n, v)] & linked[n]))
+                ]
+                # keep the bus contiguous: read runs of consecutive names
+                run: list[str] = []
+                for v in names:
+                    if v in ready:
+                        run.append(v)
+                    elif run:
+                        plan.append(make_get(n, run))
+                        run = []
+                if run:
+                    plan.append(make_get(n, run))
+                for v in ready:
+                    pending_reads.discard((n, v))
+                    read_done.add((n, v))
+                    progress = True
+            # a unit's inputs are set once every zero-delay source has been read
+            for n, items in sources.items():
+                if not items or n in set_done:
+                    continue
+                # zero-delay sources, also lossy or jittery ones (a packet may arrive at t)
+                srcs = [s for _, s in items if isinstance(s, int)] + [
+                    line_src[id(s)]
+                    for _, s in items
+                    if isinstance(s, DelayLine) and s.model.delay == 0
+                ]
+                keys = {k for k, i in index.items() if i in srcs}
+                if keys <= read_done:
+                    plan.append(_Set(self.units[n], items, self.bus_view))
+                    set_done.add(n)
+                    progress = True
+            if not progress:
+                stuck = sorted(f"{n}.{v}" for n, v in pending_reads)
+                raise ValueError(
+                    "algebraic loop of zero-delay direct feedthrough through " + ", ".join(stuck)
+                )
+        return plan
+
+    def _time_grid(self, t0: float, t1: float, events: Iterable[Event]) -> np.ndarray:
+        n = int(math.floor((t1 - t0) / self.step + 1e-9))
+        # t0 + k h on an integer-nanosecond clock when h and t0 are whole nanoseconds (as
+        # libcosim's): every point is the double nearest the exact time, not an
+        # accumulated product, so k h and the step sizes are those of other masters
+        h_ns, t0_ns = self.step * 1e9, t0 * 1e9
+        if abs(h_ns - round(h_ns)) <= 1e-6 * h_ns and abs(t0_ns - round(t0_ns)) <= 1e-6:
+            grid = (round(t0_ns) + round(h_ns) * np.arange(n + 1, dtype=np.int64)) / 1e9
+        else:
+            grid = t0 + self.step * np.arange(n + 1)
+        if grid[-1] < t1 - 1e-9 * self.step:
+            grid = np.append(grid, t1)
+        extra = [e.time for e in events if t0 < e.time < t1]
+        if extra:
+            grid = np.union1d(grid, extra)
+            keep = np.concatenate([[True], np.diff(grid) > 1e-9 * self.step])
+            grid = grid[keep]
+        return grid
+
+    # -------------------------------------------------------------------- run
+    def run(
+        self,
+        stop_time: float,
+        events: Sequence[Event] = (),
+        start_time: float = 0.0,
+        out: Path | None = None,
+    ) -> Result:
+        """Run from ``start_time`` to ``stop_time``; never raises for an FMU failure.
+
+        Parameters
+        ----------
+        stop_time : float
+        events : sequence of Event
+            Values set at exact times (they become communication points).
+        start_time : float
+        out : Path, optional
+            Folder for ``results.parquet`` (and ``error.json`` if the run failed), written
+            also when the run fails, with what was computed up to the failure.
+
+        Returns
+        -------
+        Result
+        """
+        if not (stop_time > start_time):
+            raise ValueError(f"stop_time = {stop_time!r} must be > start_time = {start_time!r}")
+        events = sorted(events)
+        for e in events:
+            if not (start_time <= e.time <= stop_time):
+                raise ValueError(f"event {e} is outside [{start_time}, {stop_time}]")
+        wall = _time.perf_counter()
+        grid = self._time_grid(start_time, stop_time, events)
+        n_rec = (len(grid) - 1) // self.decimation + 1
+        rows = np.full((n_rec, len(getattr(self, "record_idx", [])) or 1), np.nan)
+        times = np.full(n_rec, np.nan)
+        error: SimulationError | None = None
+        k_done = 0
+        rec = 0
+        bar = None
+        try:
+            self._instantiate(start_time)
+            self._build()
+            rows = np.full((n_rec, len(self.record_idx)), np.nan)
+            ev = deque(events)
+            self._apply_events(ev, start_time)
+            # delay lines start out holding their source's initial value
+            for g in self.read_all:
+                g(start_time)
+            for c, line in self.lines:
+                line.held = float(self.bus_view[self.index[(c.src, c.src_var)]])
+                line.queue.clear()
+            # initial values: propagate through the links (twice: feedthrough chains)
+            for _ in range(2):
+                self._evaluate(start_time)
+            for u in self.units.values():
+                st = u.raw["fmi2ExitInitializationMode"](u.c)
+                u.check(st, "fmi2ExitInitializationMode", start_time)
+            if self.progress:
+                from tqdm import tqdm
+
+                bar = tqdm(
+                    total=len(grid) - 1,
+                    unit="step",
+                    desc="co-simulation",
+                    leave=False,
+                    disable=None,
+                )  # no bar when stderr is not a terminal
+            units = list(self.units.values())
+            for k in range(len(grid) - 1):
+                t, t_next = grid[k], grid[k + 1]
+                self._evaluate(t, ev)
+                if k % self.decimation == 0:
+                    times[rec] = t
+                    rows[rec] = self.bus_view[self.record_idx]
+                    rec += 1
+                h = t_next - t
+                for u in units:
+                    st = u._do_step(u.c, t, h, 1)
+                    if st > 1:
+                        u.check(st, "fmi2DoStep", t)
+                k_done = k + 1
+                if bar is not None and k % 1000 == 0:
+                    bar.update(min(1000, len(grid) - 1 - bar.n))
+            t = grid[-1]
+            self._evaluate(t, ev)
+            if (len(grid) - 1) % self.decimation == 0:
+                times[rec] = t
+                rows[rec] = self.bus_view[self.record_idx]
+                rec += 1
+        except SimulationError as exc:
+            error = exc
+        finally:
+            if bar is not None:
+                bar.close()
+            for u in self.units.values():
+                u.free()
+            self.units.clear()
+        cols = getattr(self, "record_cols", [])
+        data = pd.DataFrame(
+            rows[:rec, : len(cols)], index=pd.Index(times[:rec], name="time"), columns=cols
+        )
+        result = Result(data, error, k_done, _time.perf_counter() - wall)
+        if out is not None:
+            write_result(result, out)
+        return result
+
+    def _apply_events(self, ev: deque, t: float) -> None:
+        eps = 1e-9 * max(1.0, abs(t))
+        while ev and ev[0].time <= t + eps:
+            e = ev.popleft()
+            if isinstance(e.variable, dict):
+                self.units[e.component].set_values(e.variable, t)
+            else:
+                self.units[e.component].set_value(e.variable, e.value, t)
+
+    def _evaluate(self, t: float, ev: deque | None = None) -> None:
+        """Bring every input up to date at communication point t.
+
+        The events due at t (from ``ev``) are set before any output is read in the
+        feedthrough ordering, and together with the inputs, after the link sources are
+        read, in the Jacobi ordering: a Jacobi step from t sees outputs at t as they were
+        before the event (as libcosim's override manipulator does).
+        """
+        plan, split = self.plan, self._events_at
+        for action in plan[:split]:
+            action(t)
+        if ev is not None:
+            self._apply_events(ev, t)
+        for action in plan[split:]:
+            action(t)
+
+
+def write_result(result: Result, out: Path) -> None:
+    """Write ``results.parquet`` (and ``error.json`` when the run failed) into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    result.data.reset_index().to_parquet(out / "results.parquet", index=False)
+    err = out / "error.json"
+    if result.error is not None:
+        err.write_text(json.dumps(result.error.to_dict(), indent=2))
+    elif err.exists():
+        err.unlink()

@@ -1,0 +1,260 @@
+"""Quick self-checks of the built FMUs: validation and flat runs (``mgcosim fmus check``).
+
+A flat run starts a unit from an operating point against fixed inputs and checks that
+nothing moves, in Co-Simulation and in Model Exchange.  Each FMU kind registers one in
+:data:`FLAT_RUNS`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from fmpy import simulate_fmu
+from fmpy.validation import validate_fmu
+
+from orchestrator.cosim import fmus
+
+__all__ = [
+    "FlatResult",
+    "FLAT_RUNS",
+    "dg_operating_point",
+    "sg_operating_point",
+    "flat_run_sg",
+    "run_all",
+]
+
+
+@dataclass
+class FlatResult:
+    """Largest drift of the watched outputs over a flat run."""
+
+    kind: str
+    interface: str
+    drift: dict[str, float]
+    limits: dict[str, float]
+
+    @property
+    def ok(self) -> bool:
+        return all(self.drift[k] < self.limits[k] for k in self.limits)
+
+
+def dg_operating_point(
+    kind: str, p: float = 0.6, q: float = 0.2, v: float = 1.0, theta: float = 0.0
+) -> dict[str, float]:
+    """Start values of a DG FMU at P, Q given on its own rating.
+
+    The interface of the FMUs is in system per unit, so P and Q are converted with
+    S_rated / S_base taken from the FMU's own defaults.
+
+    Returns
+    -------
+    dict
+        ``P0``, ``Q0`` (system pu), ``V0``, ``theta0`` and consistent inputs ``V_re``, ``V_im``.
+    """
+    sv = fmus.start_values(kind)
+    k = sv["S_rated"] / sv["S_base"]
+    return {
+        "P0": p * k,
+        "Q0": q * k,
+        "V0": v,
+        "theta0": theta,
+        "V_re": v * np.cos(theta),
+        "V_im": v * np.sin(theta),
+    }
+
+
+def sg_operating_point(p: float = 0.6, q: float = 0.2, v: float = 1.0, theta: float = 0.0):
+    """:func:`dg_operating_point` of the SynchronousGenerator."""
+    return dg_operating_point("SynchronousGenerator", p, q, v, theta)
+
+
+def _simulate(kind: str, interface: str, start: dict, stop: float, output: list[str]):
+    """fmpy run of one FMU at 1 ms from start values (CVode for Model Exchange)."""
+    return simulate_fmu(
+        str(fmus.fmu_path(kind)),
+        fmi_type=interface,
+        start_values=start,
+        stop_time=stop,
+        step_size=1e-3,
+        output_interval=1e-3,
+        output=output,
+        solver="CVode",
+    )
+
+
+def flat_run_sg(interface: str = "CoSimulation", stop: float = 10.0) -> FlatResult:
+    """Flat run of the SynchronousGenerator against a fixed voltage source."""
+    start = sg_operating_point()
+    res = _simulate("SynchronousGenerator", interface, start, stop, ["omega", "P_e"])
+    return FlatResult(
+        "SynchronousGenerator",
+        interface,
+        {
+            "speed deviation [pu]": float(np.max(np.abs(res["omega"] - 1.0))),
+            "dP_e [pu]": float(np.max(np.abs(res["P_e"] - start["P0"]))),
+        },
+        {"speed deviation [pu]": 1e-9, "dP_e [pu]": 1e-7},
+    )
+
+
+#: kind -> flat-run function(interface) -> FlatResult
+FLAT_RUNS: dict[str, Callable[[str], FlatResult]] = {"SynchronousGenerator": flat_run_sg}
+
+
+def run_all(verbose: bool = True) -> bool:
+    """Validate every built FMU and run its flat test in CS and ME; True if all pass."""
+    ok = True
+    for kind in fmus.available():
+        problems = validate_fmu(str(fmus.fmu_path(kind)))
+        if verbose:
+            print(f"{kind}: modelDescription.xml {'valid' if not problems else 'INVALID'}")
+            for p in problems:
+                print(f"  {p}")
+        ok &= not problems
+        if kind not in FLAT_RUNS:
+            continue
+        for interface in ("CoSimulation", "ModelExchange"):
+            r = FLAT_RUNS[kind](interface)
+            ok &= r.ok
+            if verbose:
+                text = ", ".join(f"{k} {v:.3g} (< {r.limits[k]:g})" for k, v in r.drift.items())
+                print(f"  flat run {interface}: {'ok' if r.ok else 'FAIL'}: {text}")
+    return ok
+
+
+# ---------------------------------------------------------------------------------------------
+# InverterGenerator flat run (issue 3; owned by the InverterGenerator work, appended here)
+# ---------------------------------------------------------------------------------------------
+
+
+def ig_operating_point(p: float = 0.6, q: float = 0.2, v: float = 1.0, theta: float = 0.0):
+    """:func:`dg_operating_point` of the InverterGenerator."""
+    return dg_operating_point("InverterGenerator", p, q, v, theta)
+
+
+def flat_run_ig(interface: str = "CoSimulation", stop: float = 10.0) -> FlatResult:
+    """Flat run of the InverterGenerator against a fixed voltage source.
+
+    Parameters
+    ----------
+    interface : {"CoSimulation", "ModelExchange"}
+        FMI interface to simulate.
+    stop : float
+        Length of the run (s).
+
+    Returns
+    -------
+    FlatResult
+        Largest deviation of P_IG from P0 and of f_meas from 1 pu.
+    """
+    start = ig_operating_point()
+    res = _simulate("InverterGenerator", interface, start, stop, ["P_IG", "f_meas"])
+    return FlatResult(
+        "InverterGenerator",
+        interface,
+        {
+            "dP_IG [pu]": float(np.max(np.abs(res["P_IG"] - start["P0"]))),
+            "f_meas deviation [pu]": float(np.max(np.abs(res["f_meas"] - 1.0))),
+        },
+        {"dP_IG [pu]": 1e-7, "f_meas deviation [pu]": 1e-9},
+    )
+
+
+FLAT_RUNS["InverterGenerator"] = flat_run_ig
+
+
+# ---------------------------------------------------------------------------------------------
+# Supervisor flat run (issue 5; owned by the Supervisor work, appended here)
+# ---------------------------------------------------------------------------------------------
+
+
+def flat_run_supervisor(interface: str = "CoSimulation", stop: float = 10.0) -> FlatResult:
+    """Flat run of the Supervisor: nominal speeds, no NR signal, default (zero) FFC filters.
+
+    Parameters
+    ----------
+    interface : {"CoSimulation", "ModelExchange"}
+        FMI interface to simulate.
+    stop : float
+        Length of the run (s); the SFC samples every T_s = 0.5 s on the way.
+
+    Returns
+    -------
+    FlatResult
+        Largest magnitude of the COI deviation and of every DG's dFR reference.
+    """
+    g = sum(1 for n in fmus.start_values("Supervisor") if n.startswith("alpha["))
+    i = sum(1 for n in fmus.start_values("Supervisor") if n.startswith("beta["))
+    names = [f"dFR_sg[{k}]" for k in range(1, g + 1)] + [f"dFR_ig[{k}]" for k in range(1, i + 1)]
+    res = simulate_fmu(
+        str(fmus.fmu_path("Supervisor")),
+        fmi_type=interface,
+        stop_time=stop,
+        step_size=1e-3,
+        output_interval=1e-2,
+        output=["df", *names],
+        solver="CVode",
+    )
+    return FlatResult(
+        "Supervisor",
+        interface,
+        {
+            "df [pu]": float(np.max(np.abs(res["df"]))),
+            "dFR [pu]": float(max(np.max(np.abs(res[n])) for n in names)),
+        },
+        {"df [pu]": 1e-15, "dFR [pu]": 1e-15},
+    )
+
+
+FLAT_RUNS["Supervisor"] = flat_run_supervisor
+
+
+# ---------------------------------------------------------------------------------------
+# Network (owned by the Network FMU's author; added as one block at the end of the file)
+
+
+def flat_run_network(interface: str = "CoSimulation", stop: float = 1.0) -> FlatResult:
+    """Flat run of the Network FMU with its default inputs (the post-fault operating point).
+
+    The inputs never change, so every output must keep its initial value.
+
+    Returns
+    -------
+    FlatResult
+        Largest change of any node voltage magnitude and of P_load over the run, and the
+        largest power-balance error sum(P_dg) + P_pv_inj - P_load - P_loss.
+    """
+    from fmpy import read_model_description
+
+    path = str(fmus.fmu_path("Network"))
+    names = [
+        v.name
+        for v in read_model_description(path).modelVariables
+        if v.causality == "output" and v.type == "Real"
+    ]
+    res = simulate_fmu(
+        path,
+        fmi_type=interface,
+        stop_time=stop,
+        step_size=1e-3,
+        output_interval=1e-2,
+        output=names,
+        solver="Euler",
+    )
+    vm = [n for n in names if n.startswith("Vmag[")]
+    gen = sum(res[n] for n in names if n.startswith("P_dg[")) + res["P_pv_inj"]
+    return FlatResult(
+        "Network",
+        interface,
+        {
+            "dVmag [pu]": max(float(np.max(np.abs(res[n] - res[n][0]))) for n in vm),
+            "dP_load [pu]": float(np.max(np.abs(res["P_load"] - res["P_load"][0]))),
+            "power balance [pu]": float(np.max(np.abs(gen - res["P_load"] - res["P_loss"]))),
+        },
+        {"dVmag [pu]": 1e-12, "dP_load [pu]": 1e-12, "power balance [pu]": 1e-9},
+    )
+
+
+FLAT_RUNS["Network"] = flat_run_network

@@ -1,0 +1,6 @@
+"""The studies (paper Sec. IV): one run of a scenario, sweeps on a local pool or Dask,
+``mgcosim reproduce``, the SSP export of a scenario, plots.
+
+Layer rule: imports :mod:`orchestrator.cosim`, :mod:`orchestrator.microgrid` and
+:mod:`orchestrator.analysis`; only the CLI (:mod:`orchestrator.cli`) sits above it.
+"""

@@ -1,0 +1,73 @@
+"""``mgcosim run``: one scenario, its results, a plot and a metrics summary."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from orchestrator.analysis import ffc
+from orchestrator.cosim.master import Result
+from orchestrator.microgrid import metrics, scenario
+from orchestrator.studies import plots
+
+__all__ = ["run_scenario"]
+
+
+def run_scenario(path_or_scn, out: str | Path, progress: bool = True) -> Result:
+    """Run a scenario and write into ``out``: results.parquet, results.csv, run.png,
+    metrics.json and metrics.md (and error.json if an FMU failed, with the results up to
+    the failure kept).
+
+    Parameters
+    ----------
+    path_or_scn : path or Scenario
+    out : path
+        Output folder (created).
+    progress : bool
+        Progress bar on the terminal.
+    """
+    scn = path_or_scn if isinstance(path_or_scn, scenario.Scenario) else scenario.load(path_or_scn)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    result = ffc.simulate(scn, out=out, progress=progress)
+    result.data.to_csv(out / "results.csv")
+    ops = [op.time for op in scn.operations]
+    m = metrics.compute(result.data, operations=ops) if len(result.data) > 1 else {}
+    summary = {
+        "scenario": scn.name,
+        "case": scn.case,
+        "stop_time_s": scn.stop_time,
+        "step_s": scn.step,
+        "ordering": scn.ordering,
+        "ffc_delay_s": scn.communication.delay,
+        "settling_band_hz": metrics.SETTLING_BAND_HZ,
+        "metrics": m,
+        "units": metrics.METRIC_UNITS,
+        "ok": result.ok,
+        "error": result.error.to_dict() if result.error else None,
+        "wall_time_s": result.wall_time,
+        "steps": result.steps,
+    }
+    (out / "metrics.json").write_text(json.dumps(summary, indent=2))
+    lines = [
+        f"# {scn.name}: case {scn.case}",
+        "",
+        scn.description,
+        "",
+        "| metric | value | unit |",
+        "| --- | --- | --- |",
+    ]
+    lines += [f"| {k} | {v:.4g} | {metrics.METRIC_UNITS[k]} |" for k, v in m.items()]
+    lines += [
+        "",
+        f"dT_set: time after each operation until |f - f0| stays within "
+        f"+-{metrics.SETTLING_BAND_HZ} Hz (mean over the operations).",
+    ]
+    if result.error:
+        lines += ["", f"**The run failed:** {result.error}"]
+    (out / "metrics.md").write_text("\n".join(lines) + "\n")
+    if len(result.data) > 1:
+        plots.plot_run(
+            result.data, out / "run.png", title=f"{scn.name}, case {scn.case}", operations=ops
+        )
+    return result

@@ -1,0 +1,1105 @@
+"""Parameter sweeps: many co-simulation runs of one base scenario, resumable, in parallel.
+
+A sweep is a base :class:`~orchestrator.microgrid.scenario.Scenario` and a list of changes, one per
+run: either a *grid* (the cartesian product of value lists) or an explicit list of *runs*.
+Each run is one co-simulation (:func:`orchestrator.analysis.ffc.simulate`) in a worker process: a
+local process pool by default, or the workers of a Dask cluster when a scheduler address
+is given.  Every finished run is stored at once; a sweep that is stopped and started again
+skips what is done; a failing run is recorded with its error and does not stop the sweep.
+
+Fields
+------
+A field is any :class:`~orchestrator.microgrid.scenario.Scenario` field (``case``, ``stop_time``,
+``start_topology``, ``operations``, ...); the fields of the nested sections are written
+with a double underscore (``communication__delay``, ``ffc__error``,
+``disturbance__regd_scale``).  Three shorthand names of the paper's study are accepted:
+
+======== ========================
+``e``    ``ffc__error``
+``dT_d`` ``communication__delay``
+``seed`` ``communication__seed``
+======== ========================
+
+Everything is checked before any run starts: an unknown field, an empty grid or a value
+the scenario refuses raises :class:`~orchestrator.microgrid.scenario.ScenarioError` (a field) or
+:class:`SweepError` (the sweep) naming it.
+
+Sweep file (TOML)
+-----------------
+::
+
+    # sweep.toml: Fig. 12, the FFC's sensitivity to e and dT_d
+    scenario = "../scenarios/single_event.toml"  # the base; relative to this file
+    # (or an inline table: [scenario] name = "x" ... with the scenario format)
+
+    [set]                 # optional: changes applied to every run (not part of the run id)
+    case = 1
+    stop_time = 6.5
+    operations = [{ time = 5.0, switch = "TSW4", action = "close" }]
+
+    [grid]                # the cartesian product, the first field outermost
+    e = [-0.8, -0.4, 0.0, 0.4, 0.8]
+    dT_d = [0.0, 0.1, 0.2, 0.5]
+
+Instead of ``[grid]``, a list of runs (one ``[[run]]`` table each, the fields it changes)::
+
+    [[run]]
+    case = 1
+    e = 0.2
+
+    [[run]]
+    case = 2
+
+Output
+------
+::
+
+    OUT/summary.csv, OUT/summary.parquet    one row per run: id, name, status, fields,
+                                            metrics, wall time, error (rewritten as runs
+                                            finish; "pending" for runs not finished yet)
+    OUT/runs/<id>/results.parquet           the recorded signals (partial if the run failed)
+    OUT/runs/<id>/metrics.json              status ("ok" or "failed"), the metrics of
+                                            orchestrator.microgrid.metrics.compute, the
+                                            run's fields,
+                                            wall and CPU time, attempt number; written LAST
+    OUT/runs/<id>/error.json                only for a failed run: what failed
+    OUT/runs/<id>/attempts.log              one line per start of the run
+
+``<id>`` is a short hash of the run's field values (as the scenario reads them, so
+``e = 0`` and ``ffc__error = 0.0`` are the same run); ``name`` is readable
+(``"e=-0.4,dT_d=0.1"``).  ``metrics.json`` is written atomically after everything else: a
+run killed half-way has none and is simply redone when the sweep is started again, and a
+run that has one is never run again (``retry_failed=True`` reruns the failed ones).
+``metrics.json`` also holds a fingerprint of the whole scenario of the run: restarting into
+an OUT whose runs were made from another base scenario is refused.
+
+Examples
+--------
+>>> from orchestrator.microgrid.scenario import Scenario
+>>> spec = SweepSpec(Scenario(stop_time=2.0), grid={"e": [0.0, 0.5], "dT_d": [0.0, 0.1]})
+>>> runs = spec.expand()
+>>> [r.name for r in runs]
+['e=0,dT_d=0', 'e=0,dT_d=0.1', 'e=0.5,dT_d=0', 'e=0.5,dT_d=0.1']
+>>> runs[3].scenario.ffc.error, runs[3].scenario.communication.delay
+(0.5, 0.1)
+>>> SweepSpec(Scenario(), grid={"dTd": [0.1]}).expand()  # doctest: +ELLIPSIS
+Traceback (most recent call last):
+...
+orchestrator.microgrid.scenario.ScenarioError: sweep field 'dTd': unknown scenario field ...
+
+Running it (each run a co-simulation, so not run here)::
+
+    summary = run_sweep("sweep.toml", "out/fig12", workers=2)
+    summary = run_sweep(spec, "out/fig12", scheduler="tcp://10.0.0.5:8786")
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import hashlib
+import importlib
+import itertools
+import json
+import math
+import os
+import socket
+import sys
+import threading
+import time
+import traceback
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import tomllib
+
+from orchestrator.microgrid.scenario import Scenario, ScenarioError
+from orchestrator.microgrid.scenario import load as load_scenario
+
+__all__ = [
+    "SHORTHANDS",
+    "FINAL_STATUSES",
+    "METRIC_NAMES",
+    "SweepError",
+    "Run",
+    "SweepSpec",
+    "load_spec",
+    "run_one",
+    "run_sweep",
+    "read_summary",
+    "add_arguments",
+    "main",
+    "cli_sweep",
+]
+
+#: shorthand field names -> Scenario fields
+SHORTHANDS = {
+    "e": "ffc__error",
+    "dT_d": "communication__delay",
+    "seed": "communication__seed",
+}
+
+#: statuses of a finished run (a run with one of these in metrics.json is not run again)
+FINAL_STATUSES = ("ok", "failed")
+
+#: the metrics of :func:`orchestrator.microgrid.metrics.compute`, in summary order
+METRIC_NAMES = ("df_pk", "df_rms", "dT_set", "dPM_rms", "dPIG_rms")
+
+#: the default runner: ``run(scn, out=run_dir) -> Result``
+DEFAULT_RUNNER = "orchestrator.analysis.ffc:simulate"
+
+#: seconds allowed for connecting to a Dask scheduler
+DEFAULT_CONNECT_TIMEOUT = 10.0
+
+_NESTED = ("communication", "disturbance", "ffc")
+
+#: the ``--help`` text of ``mgcosim sweep``: the module docstring up to its examples
+DESCRIPTION = __doc__.split("\nExamples\n")[0]
+
+
+class SweepError(ValueError):
+    """A sweep that cannot run: a bad spec, an unreachable scheduler, a foreign output folder."""
+
+
+# ----------------------------------------------------------------------------- the spec
+@dataclass(frozen=True)
+class Run:
+    """One run of a sweep.
+
+    Attributes
+    ----------
+    id : str
+        Short hash of the run's field values (the name of its folder under ``OUT/runs``).
+    name : str
+        Readable: ``"e=0.2,dT_d=0.1"`` (fields as the spec spells them).
+    fields : dict
+        Field (as the spec spells it) -> value (as the scenario reads it; JSON-able).
+    changes : dict
+        Canonical field (``ffc__error``) -> value; what the id hashes.
+    scenario : Scenario
+        The checked scenario of the run.
+    fingerprint : str
+        Hash of the whole scenario (base and fixed changes included; not its name and
+        description).
+    """
+
+    id: str
+    name: str
+    fields: dict
+    changes: dict
+    scenario: Scenario
+    fingerprint: str
+
+
+def _plain(value: Any) -> Any:
+    """A value as TOML/JSON would hold it: dataclasses -> dicts, tuples -> lists."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {k: _plain(v) for k, v in dataclasses.asdict(value).items()}
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if hasattr(value, "item") and callable(value.item):  # numpy scalars
+        return value.item()
+    return value
+
+
+def _canonical(name: str) -> str:
+    """The Scenario field a sweep field names; raises ScenarioError for an unknown one."""
+    if not isinstance(name, str):
+        raise ScenarioError(f"sweep field {name!r} must be a string")
+    canon = SHORTHANDS.get(name, name)
+    top = {f.name: f for f in dataclasses.fields(Scenario)}
+    known = ", ".join(list(top) + [f"{s}__*" for s in _NESTED] + list(SHORTHANDS))
+    if "__" in canon:
+        outer, inner = canon.split("__", 1)
+        if outer not in _NESTED:
+            raise ScenarioError(
+                f"sweep field {name!r}: {outer!r} is not a scenario section "
+                f"(sections: {', '.join(_NESTED)})"
+            )
+        sub = [f.name for f in dataclasses.fields(type(getattr(Scenario(), outer)))]
+        if inner not in sub:
+            raise ScenarioError(
+                f"sweep field {name!r}: unknown field {inner!r} of [{outer}] "
+                f"(known: {', '.join(sub)})"
+            )
+    elif canon == "operation":
+        canon = "operations"
+    elif canon not in top:
+        raise ScenarioError(f"sweep field {name!r}: unknown scenario field (known: {known})")
+    return canon
+
+
+def _apply(base: dict, changes: Mapping[str, Any]) -> dict:
+    """``base`` (a plain scenario dict) with canonical ``changes`` applied."""
+    data = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
+    for key, value in changes.items():
+        if "__" in key:
+            outer, inner = key.split("__", 1)
+            data[outer][inner] = _plain(value)
+        else:
+            data[key] = _plain(value)
+    return data
+
+
+def _read_back(scn: Scenario, key: str) -> Any:
+    """The value of canonical field ``key`` in ``scn``, as plain data."""
+    if "__" in key:
+        outer, inner = key.split("__", 1)
+        return _plain(getattr(getattr(scn, outer), inner))
+    return _plain(getattr(scn, key))
+
+
+def _hash(obj: Any, n: int = 10) -> str:
+    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha1(text.encode()).hexdigest()[:n]
+
+
+def _fingerprint(scn: Scenario) -> str:
+    """Hash of what a scenario computes (its name and description left out)."""
+    plain = _plain(scn)
+    plain.pop("name", None)
+    plain.pop("description", None)
+    return _hash(plain, 16)
+
+
+def _label(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, list) and all(isinstance(v, str) for v in value):
+        return "+".join(value) if value else "[]"
+    if isinstance(value, (list, dict)):
+        return _hash(value, 6)
+    return str(value)
+
+
+@dataclass
+class SweepSpec:
+    """What a sweep runs: a base scenario and a grid or a list of runs.
+
+    Parameters
+    ----------
+    base : Scenario or path
+        The base scenario (a TOML scenario file is loaded).
+    grid : dict, optional
+        ``{field: [values, ...]}``: one run per combination (first field outermost).
+    runs : list of dict, optional
+        ``[{field: value, ...}, ...]``: one run each.  Exactly one of ``grid`` and ``runs``.
+    fixed : dict, optional
+        Changes applied to every run (``{"stop_time": 6.5}``); not part of the run ids.
+    source : Path, optional
+        The sweep file it was read from (for messages).
+
+    Examples
+    --------
+    >>> from orchestrator.microgrid.scenario import Scenario
+    >>> spec = SweepSpec(Scenario(), runs=[{"case": 1, "seed": 3}, {"case": 2}])
+    >>> [(r.name, r.scenario.case, r.scenario.communication.seed) for r in spec.expand()]
+    [('case=1,seed=3', 1, 3), ('case=2', 2, 1)]
+    >>> SweepSpec(Scenario(), grid={"e": []}).expand()  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    orchestrator.studies.sweep.SweepError: sweep: grid field 'e' has no values: the grid is empty
+    """
+
+    base: Scenario | str | Path
+    grid: dict[str, Sequence[Any]] | None = None
+    runs: list[dict[str, Any]] | None = None
+    fixed: dict[str, Any] = field(default_factory=dict)
+    source: Path | None = None
+
+    def _where(self) -> str:
+        return f"sweep {self.source}" if self.source else "sweep"
+
+    def base_scenario(self) -> Scenario:
+        """The base scenario with the fixed changes, checked."""
+        base = self.base
+        if isinstance(base, (str, Path)):
+            base = load_scenario(base)
+        if not isinstance(base, Scenario):
+            raise SweepError(f"{self._where()}: base must be a Scenario or a scenario file path")
+        if not isinstance(self.fixed, Mapping):
+            raise SweepError(f"{self._where()}: 'set' must be a table of field = value")
+        fixed = {_canonical(k): v for k, v in self.fixed.items()}
+        try:
+            return Scenario.from_dict(_apply(_plain(base), fixed))
+        except ScenarioError as exc:
+            raise ScenarioError(
+                f"{self._where()}: fixed changes {dict(self.fixed)}: {exc}"
+            ) from exc
+
+    def _combinations(self) -> list[dict[str, Any]]:
+        where = self._where()
+        if self.grid is not None and self.runs is not None:
+            raise SweepError(f"{where}: give either a grid or a list of runs, not both")
+        if self.grid is None and self.runs is None:
+            raise SweepError(f"{where}: no grid and no runs: nothing to run")
+        if self.grid is not None:
+            if not isinstance(self.grid, Mapping):
+                raise SweepError(f"{where}: grid must be a table of field = [values]")
+            if not self.grid:
+                raise SweepError(f"{where}: the grid has no fields: the grid is empty")
+            names = list(self.grid)
+            values = []
+            for name in names:
+                v = self.grid[name]
+                if isinstance(v, (str, bytes, Mapping)) or not isinstance(v, Iterable):
+                    raise SweepError(
+                        f"{where}: grid field {name!r} = {v!r} must be a list of values"
+                    )
+                v = list(v)
+                if not v:
+                    raise SweepError(
+                        f"{where}: grid field {name!r} has no values: the grid is empty"
+                    )
+                values.append(v)
+            return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*values)]
+        if isinstance(self.runs, (str, bytes, Mapping)) or not isinstance(self.runs, Iterable):
+            raise SweepError(f"{where}: runs must be a list of tables")
+        runs = list(self.runs)
+        if not runs:
+            raise SweepError(f"{where}: the list of runs is empty")
+        for k, r in enumerate(runs):
+            if not isinstance(r, Mapping):
+                raise SweepError(f"{where}: run[{k}] = {r!r} must be a table of field = value")
+        return [dict(r) for r in runs]
+
+    def expand(self) -> list[Run]:
+        """Every run, checked (nothing runs).
+
+        Returns
+        -------
+        list of Run
+
+        Raises
+        ------
+        ScenarioError
+            An unknown field, or a value the scenario refuses (the message names the run).
+        SweepError
+            An empty grid or list, both or neither of grid and runs, two runs that are the
+            same.
+        """
+        combos = self._combinations()
+        base = self.base_scenario()
+        base_plain = _plain(base)
+        canon_of: dict[str, str] = {}
+        for combo in combos:
+            seen: dict[str, str] = {}
+            for name in combo:
+                canon = canon_of.setdefault(name, _canonical(name))
+                if canon in seen:
+                    raise SweepError(
+                        f"{self._where()}: fields {seen[canon]!r} and {name!r} both set {canon}"
+                    )
+                seen[canon] = name
+        out: list[Run] = []
+        by_id: dict[str, str] = {}
+        for k, combo in enumerate(combos):
+            raw_name = ",".join(f"{n}={_label(_plain(v))}" for n, v in combo.items()) or "base"
+            changes = {canon_of[n]: v for n, v in combo.items()}
+            try:
+                scn = Scenario.from_dict(_apply(base_plain, changes))
+            except ScenarioError as exc:
+                what = "grid point" if self.grid is not None else f"run[{k}]"
+                raise ScenarioError(f"{self._where()}: {what} {raw_name}: {exc}") from exc
+            read = {c: _read_back(scn, c) for c in changes}
+            fields_ = {n: read[canon_of[n]] for n in combo}
+            name = ",".join(f"{n}={_label(v)}" for n, v in fields_.items()) or "base"
+            run_id = _hash(read)
+            if run_id in by_id:
+                raise SweepError(
+                    f"{self._where()}: runs {by_id[run_id]!r} and {name!r} are the same run "
+                    f"(id {run_id}); each run is done once"
+                )
+            by_id[run_id] = name
+            out.append(Run(run_id, name, fields_, read, scn, _fingerprint(scn)))
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], base_dir: str | Path = ".") -> SweepSpec:
+        """A spec from a parsed sweep file (see the module docstring for the format).
+
+        Parameters
+        ----------
+        data : dict
+            Keys ``scenario`` (path, relative to ``base_dir``, or a scenario table), ``set``,
+            and ``grid`` or ``run``/``runs``.
+        base_dir : path
+            Folder the scenario path is relative to.
+        """
+        known = ("scenario", "set", "grid", "run", "runs")
+        for key in data:
+            if key not in known:
+                raise SweepError(f"sweep: unknown key {key!r} (known: {', '.join(known)})")
+        if "scenario" not in data:
+            raise SweepError("sweep: missing 'scenario' (the base scenario file or table)")
+        scn = data["scenario"]
+        if isinstance(scn, str):
+            path = Path(scn)
+            if not path.is_absolute():
+                path = Path(base_dir) / path
+            base: Scenario = load_scenario(path)
+        elif isinstance(scn, Mapping):
+            base = Scenario.from_dict(scn)
+        else:
+            raise SweepError(f"sweep: scenario = {scn!r} must be a file path or a table")
+        if "run" in data and "runs" in data:
+            raise SweepError("sweep: give [[run]] tables or runs = [...], not both")
+        runs = data.get("run", data.get("runs"))
+        return cls(base, grid=data.get("grid"), runs=runs, fixed=dict(data.get("set", {})))
+
+
+def load_spec(path: str | Path) -> SweepSpec:
+    """Read a sweep file (TOML; format in the module docstring).
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    SweepSpec
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SweepError(f"sweep file {path} does not exist")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise SweepError(f"{path}: not valid TOML: {exc}") from exc
+    try:
+        spec = SweepSpec.from_dict(data, base_dir=path.parent)
+    except SweepError as exc:
+        raise SweepError(f"{path}: {exc}") from exc
+    spec.source = path
+    return spec
+
+
+def _as_spec(spec: SweepSpec | str | Path | Mapping) -> SweepSpec:
+    if isinstance(spec, SweepSpec):
+        return spec
+    if isinstance(spec, (str, Path)):
+        return load_spec(spec)
+    if isinstance(spec, Mapping):
+        return SweepSpec.from_dict(spec)
+    raise SweepError(f"a sweep spec must be a SweepSpec, a sweep file or a dict, not {spec!r}")
+
+
+# ----------------------------------------------------------------------------- one run
+def _finite(x: Any) -> Any:
+    """JSON-safe: NaN and inf -> None, recursively."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    return x
+
+
+def _write_json_atomic(path: Path, data: dict) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "w") as f:
+        json.dump(_finite(data), f, indent=2, allow_nan=False)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _attempts(run_dir: Path) -> int:
+    try:
+        return len((run_dir / "attempts.log").read_text().splitlines())
+    except FileNotFoundError:
+        return 0
+
+
+def _resolve(runner: str):
+    module, _, func = runner.partition(":")
+    return getattr(importlib.import_module(module), func or "run")
+
+
+def run_one(task: dict) -> dict:
+    """Run one co-simulation of a sweep and store it; never raises for a failing run.
+
+    The worker function (a top-level function: it runs in pool or Dask worker processes).
+    It logs the start in ``attempts.log``, runs ``runner(scenario, out=run_dir)``, computes
+    the metrics and writes ``metrics.json`` last (atomically).
+
+    Parameters
+    ----------
+    task : dict
+        ``id``, ``name``, ``fields``, ``scenario`` (a Scenario), ``fingerprint``,
+        ``run_dir``, and optionally ``runner`` (``"module:function"``, default
+        ``orchestrator.analysis.ffc:simulate``).
+
+    Returns
+    -------
+    dict
+        What ``metrics.json`` holds (never the results).
+    """
+    from orchestrator.microgrid import metrics as _metrics
+
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    run_dir = Path(task["run_dir"])
+    run_dir.mkdir(parents=True, exist_ok=True)
+    for stale in ("results.parquet", "error.json"):  # of an attempt killed half-way
+        with contextlib.suppress(FileNotFoundError):
+            (run_dir / stale).unlink()
+    host, pid = socket.gethostname(), os.getpid()
+    with open(run_dir / "attempts.log", "a") as f:
+        f.write(f"{time.strftime('%Y-%m-%dT%H:%M:%S')} start host={host} pid={pid}\n")
+    attempt = _attempts(run_dir)
+    scn: Scenario = task["scenario"]
+    record = _failed_record(task, None, attempt, host, pid)
+    try:
+        runner = _resolve(task.get("runner") or DEFAULT_RUNNER)
+        result = runner(scn, out=run_dir)
+        record["steps"] = int(result.steps)
+        record["sim_wall_time"] = float(result.wall_time)
+        if result.error is not None:
+            err = result.error
+            info = err.to_dict() if hasattr(err, "to_dict") else {}
+            record["error"] = {"type": type(err).__name__, "message": str(err), **info}
+        else:
+            ops = [op.time for op in scn.operations]
+            m = _metrics.compute(result.data, operations=ops)
+            record["metrics"] = {k: float(m[k]) for k in m}
+            record["status"] = "ok"
+    except Exception as exc:  # a failing run is recorded, never raised
+        record["error"] = {
+            "type": type(exc).__name__,
+            "message": str(exc),
+            "traceback": traceback.format_exc(),
+        }
+        _write_json_atomic(run_dir / "error.json", _finite(record["error"]))
+    record["wall_time"] = time.perf_counter() - t0
+    record["cpu_time"] = time.process_time() - cpu0
+    record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
+    _write_json_atomic(run_dir / "metrics.json", record)
+    record["error"] = _short_error(record["error"])
+    return record
+
+
+def _short_error(err: dict | None) -> dict | None:
+    if err is None:
+        return None
+    return {k: v for k, v in err.items() if k != "traceback"}
+
+
+def _read_record(path: Path) -> dict | None:
+    try:
+        rec = json.loads(path.read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return None
+    return rec if isinstance(rec, dict) else None
+
+
+# ----------------------------------------------------------------------------- executors
+def _watch_parent(ppid: int) -> None:
+    """Worker initializer: end this worker when the sweep process that started it dies.
+
+    A sweep killed with SIGKILL must not leave workers finishing runs behind it (a restarted
+    sweep would then do those runs a second time, concurrently).  Also one BLAS/OpenMP
+    thread per worker unless the environment says otherwise (the workers are the
+    parallelism; numpy is not imported yet here).
+    """
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(Exception):
+            import ctypes
+
+            ctypes.CDLL(None).prctl(1, 9)  # PR_SET_PDEATHSIG = SIGKILL
+    if os.getppid() != ppid:
+        os._exit(1)
+
+    def watch():
+        while True:
+            if os.getppid() != ppid:
+                os._exit(1)
+            time.sleep(0.25)
+
+    threading.Thread(target=watch, daemon=True, name="mgcosim-parent-watch").start()
+
+
+class _LocalPool:
+    """A spawn-context process pool that survives a worker that dies (segfault in an FMU).
+
+    When the pool breaks, the runs that had started are suspects: each is rerun alone in a
+    one-worker pool, and one that kills its worker there is recorded as failed; the runs
+    that had not started are resubmitted.
+    """
+
+    def __init__(self, workers: int):
+        self.workers = workers
+
+    def _pool(self, n: int):
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        return ProcessPoolExecutor(
+            max_workers=n,
+            mp_context=mp.get_context("spawn"),
+            initializer=_watch_parent,
+            initargs=(os.getpid(),),
+        )
+
+    def run(self, tasks: list[dict], on_done) -> None:
+        from concurrent.futures import FIRST_COMPLETED, wait
+        from concurrent.futures.process import BrokenProcessPool
+
+        queue = list(tasks)
+        suspects: list[dict] = []
+        pool = self._pool(max(1, min(self.workers, len(queue))))
+        try:
+            while queue:
+                started = {t["id"]: _attempts(Path(t["run_dir"])) for t in queue}
+                pending = {pool.submit(run_one, t): t for t in queue}
+                queue = []
+                broken = False
+                while pending:
+                    finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                    for fut in finished:
+                        task = pending.pop(fut)
+                        try:
+                            rec = fut.result()
+                        except BrokenProcessPool:
+                            broken = True
+                            run_dir = Path(task["run_dir"])
+                            done = _read_record(run_dir / "metrics.json")
+                            if (
+                                done is not None
+                                and done.get("status") in FINAL_STATUSES
+                                and (done.get("attempt") or 0) > started[task["id"]]
+                            ):
+                                on_done(task, done)  # it finished just before the break
+                            elif _attempts(run_dir) > started[task["id"]]:
+                                suspects.append(task)
+                            else:
+                                queue.append(task)
+                            continue
+                        except Exception as exc:  # the task could not be sent or returned
+                            rec = _crashed(task, f"{type(exc).__name__}: {exc}")
+                        on_done(task, rec)
+                if broken:
+                    pool.shutdown(wait=True, cancel_futures=True)
+                    if queue:
+                        pool = self._pool(max(1, min(self.workers, len(queue))))
+            pool.shutdown(wait=True)
+            for task in suspects:  # each alone: a crash here is the run's own
+                pool = self._pool(1)
+                try:
+                    rec = pool.submit(run_one, task).result()
+                except BrokenProcessPool as exc:
+                    rec = _crashed(task, f"the worker process died running it ({exc})")
+                except Exception as exc:
+                    rec = _crashed(task, f"{type(exc).__name__}: {exc}")
+                finally:
+                    pool.shutdown(wait=True)
+                on_done(task, rec)
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+
+
+class _DaskPool:
+    """The workers of a Dask cluster (``distributed.Client(address)``)."""
+
+    def __init__(self, address: str, timeout: float):
+        try:
+            from distributed import Client
+        except ImportError as exc:  # pragma: no cover - distributed is a dependency
+            raise SweepError(f"--scheduler needs dask.distributed: {exc}") from exc
+        try:
+            self.client = Client(address, timeout=timeout, set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise SweepError(
+                f"cannot reach the Dask scheduler at {address!r} within {timeout:g} s: {exc}"
+            ) from exc
+        except (ValueError, TypeError) as exc:
+            raise SweepError(f"bad Dask scheduler address {address!r}: {exc}") from exc
+        self.address = address
+
+    def run(self, tasks: list[dict], on_done) -> None:
+        from distributed import as_completed
+
+        token = os.urandom(3).hex()
+        futures = {}
+        for t in tasks:
+            fut = self.client.submit(run_one, t, key=f"mgcosim-run-{t['id']}-{token}", pure=False)
+            futures[fut] = t
+        try:
+            for fut in as_completed(futures, loop=self.client.loop):
+                task = futures[fut]
+                try:
+                    rec = fut.result()
+                except Exception as exc:  # KilledWorker, a lost worker, ...
+                    rec = _crashed(task, f"Dask could not run it: {type(exc).__name__}: {exc}")
+                on_done(task, rec)
+        finally:
+            for fut in futures:
+                fut.cancel()
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self.client.close(timeout=5)
+
+
+def _failed_record(task: dict, error, attempt: int, host, pid) -> dict[str, Any]:
+    """A run's record before (or instead of) its results: status failed, no metrics."""
+    return {
+        "id": task["id"],
+        "name": task["name"],
+        "status": "failed",
+        "fields": task["fields"],
+        "metrics": dict.fromkeys(METRIC_NAMES),
+        "wall_time": None,
+        "cpu_time": None,
+        "sim_wall_time": None,
+        "steps": None,
+        "error": error,
+        "attempt": attempt,
+        "host": host,
+        "pid": pid,
+        "fingerprint": task["fingerprint"],
+    }
+
+
+def _crashed(task: dict, message: str) -> dict:
+    """Record a run whose worker died (written by the sweep process)."""
+    run_dir = Path(task["run_dir"])
+    run_dir.mkdir(parents=True, exist_ok=True)
+    err = {"type": "WorkerDied", "message": message}
+    record = _failed_record(task, err, _attempts(run_dir), None, None)
+    record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
+    _write_json_atomic(run_dir / "error.json", err)
+    _write_json_atomic(run_dir / "metrics.json", record)
+    return record
+
+
+# ----------------------------------------------------------------------------- summary
+def _summary_frame(runs: list[Run], records: dict[str, dict]):
+    import pandas as pd
+
+    field_names: list[str] = []
+    for r in runs:
+        for n in r.fields:
+            if n not in field_names:
+                field_names.append(n)
+    # a field named like a summary column (the scenario's "name") gets a prefix
+    taken = {
+        "id",
+        "name",
+        "status",
+        "steps",
+        "attempt",
+        "error",
+        "wall_time",
+        "cpu_time",
+        "sim_wall_time",
+    }
+    column = {n: (f"field.{n}" if n in taken or n in METRIC_NAMES else n) for n in field_names}
+    rows = []
+    for r in runs:
+        rec = records.get(r.id)
+        row: dict[str, Any] = {"id": r.id, "name": r.name}
+        row["status"] = rec["status"] if rec else "pending"
+        for n in field_names:
+            v = r.fields.get(n)
+            row[column[n]] = json.dumps(v) if isinstance(v, (list, dict)) else v
+        m = (rec or {}).get("metrics") or {}
+        for k in METRIC_NAMES:
+            v = m.get(k)
+            row[k] = float("nan") if v is None else float(v)
+        for k in ("wall_time", "cpu_time", "sim_wall_time"):
+            v = (rec or {}).get(k)
+            row[k] = float("nan") if v is None else float(v)
+        row["steps"] = (rec or {}).get("steps")
+        row["attempt"] = (rec or {}).get("attempt")
+        err = (rec or {}).get("error")
+        row["error"] = f"{err.get('type')}: {err.get('message')}" if err else None
+        rows.append(row)
+    df = pd.DataFrame(rows)
+    for col in ("steps", "attempt"):
+        df[col] = df[col].astype("Int64")
+    df["error"] = df["error"].astype("string")
+    return df
+
+
+def _write_summary(out: Path, df) -> None:
+    for name, write in (
+        ("summary.csv", lambda p: df.to_csv(p, index=False)),
+        ("summary.parquet", lambda p: df.to_parquet(p, index=False)),
+    ):
+        tmp = out / f".{name}.{os.getpid()}.tmp"
+        write(tmp)
+        os.replace(tmp, out / name)
+
+
+def read_summary(out: str | Path):
+    """The summary of a sweep folder (``OUT/summary.parquet``) as a DataFrame."""
+    import pandas as pd
+
+    return pd.read_parquet(Path(out) / "summary.parquet")
+
+
+@contextlib.contextmanager
+def _lock(out: Path):
+    """Hold OUT/.sweep.lock: two sweeps writing one folder at once is refused."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX: no lock
+        yield
+        return
+    f = open(out / ".sweep.lock", "a+")
+    try:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.seek(0)
+            raise SweepError(
+                f"another sweep is writing to {out} ({f.read().strip() or 'lock held'}); "
+                "wait for it or use another output folder"
+            ) from None
+        f.seek(0)
+        f.truncate()
+        f.write(f"pid {os.getpid()} on {socket.gethostname()}\n")
+        f.flush()
+        yield
+    finally:
+        f.close()
+
+
+# ----------------------------------------------------------------------------- the sweep
+def run_sweep(
+    spec: SweepSpec | str | Path | Mapping,
+    out: str | Path,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    *,
+    retry_failed: bool = False,
+    connect_timeout: float = DEFAULT_CONNECT_TIMEOUT,
+    runner: str | None = None,
+):
+    """Run a sweep, storing each run as it finishes; skip the runs already done in ``out``.
+
+    Parameters
+    ----------
+    spec : SweepSpec, path or dict
+        The sweep (a sweep TOML file, see the module docstring).
+    out : path
+        Output folder (created); layout in the module docstring.
+    workers : int, optional
+        Worker processes of the local pool (default ``os.cpu_count()``, never more than the
+        runs left).  Ignored with ``scheduler``.
+    scheduler : str, optional
+        Address of a Dask scheduler (``"tcp://host:8786"``): the runs go to its workers,
+        which must see the same ``out`` folder and have mgcosim and the FMUs.
+    progress : bool
+        Show a progress bar on stderr (runs done, failed and left).
+    retry_failed : bool
+        Run again the runs recorded as failed (default: a failed run is final too).
+    connect_timeout : float
+        Seconds to wait for the Dask scheduler.
+    runner : str, optional
+        ``"module:function"`` called as ``function(scenario, out=run_dir) -> Result``
+        (default ``orchestrator.analysis.ffc:simulate``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        The summary: one row per run (id, name, status, fields, metrics, wall time, error).
+
+    Raises
+    ------
+    ScenarioError, SweepError
+        A bad spec, an unreachable scheduler, another sweep writing ``out`` or runs of
+        another scenario in ``out``; raised before any run starts.
+
+    Examples
+    --------
+    >>> from orchestrator.microgrid.scenario import Scenario
+    >>> run_sweep(SweepSpec(Scenario(), grid={}), "/tmp/never")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    orchestrator.studies.sweep.SweepError: sweep: the grid has no fields: the grid is empty
+    """
+    from tqdm import tqdm
+
+    spec = _as_spec(spec)
+    runs = spec.expand()  # every check before anything runs or is written
+    if scheduler is None:
+        if workers is None:
+            workers = os.cpu_count() or 1
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise SweepError(f"workers = {workers!r} must be a positive integer")
+    elif not isinstance(scheduler, str) or not scheduler.strip():
+        raise SweepError(f"scheduler = {scheduler!r} must be an address like tcp://host:8786")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with _lock(out):
+        records: dict[str, dict] = {}
+        todo: list[Run] = []
+        for r in runs:
+            rec = _read_record(out / "runs" / r.id / "metrics.json")
+            if rec is not None and rec.get("status") in FINAL_STATUSES:
+                if rec.get("fingerprint") != r.fingerprint:
+                    raise SweepError(
+                        f"{out / 'runs' / r.id} holds run {r.name!r} of another scenario "
+                        "(the base scenario or the fixed changes differ): use another output "
+                        "folder, or remove that run folder to redo it"
+                    )
+                if not (retry_failed and rec["status"] == "failed"):
+                    records[r.id] = rec
+                    continue
+            todo.append(r)
+        pool: Any = None
+        if todo:
+            pool = _DaskPool(scheduler, connect_timeout) if scheduler else _LocalPool(workers)
+        n_ok = sum(rec["status"] == "ok" for rec in records.values())
+        n_failed = len(records) - n_ok
+        bar = tqdm(
+            total=len(runs),
+            initial=len(records),
+            desc="sweep",
+            unit="run",
+            file=sys.stderr,
+            disable=not progress,
+            dynamic_ncols=True,
+        )
+        state = {"ok": n_ok, "failed": n_failed, "last_write": 0.0}
+
+        def postfix():
+            left = len(runs) - state["ok"] - state["failed"]
+            bar.set_postfix_str(f"done={state['ok']} failed={state['failed']} left={left}")
+
+        def on_done(task: dict, rec: dict) -> None:
+            records[task["id"]] = rec
+            state["ok" if rec.get("status") == "ok" else "failed"] += 1
+            postfix()
+            bar.update(1)
+            now = time.monotonic()
+            if now - state["last_write"] > 1.0:
+                _write_summary(out, _summary_frame(runs, records))
+                state["last_write"] = now
+
+        postfix()
+        tasks = [
+            {
+                "id": r.id,
+                "name": r.name,
+                "fields": r.fields,
+                "scenario": r.scenario,
+                "fingerprint": r.fingerprint,
+                "run_dir": str((out / "runs" / r.id).resolve()),
+                "runner": runner,
+            }
+            for r in todo
+        ]
+        try:
+            _write_summary(out, _summary_frame(runs, records))
+            if pool is not None:
+                pool.run(tasks, on_done)
+        finally:
+            bar.close()
+            if isinstance(pool, _DaskPool):
+                pool.close()
+            summary = _summary_frame(runs, records)
+            _write_summary(out, summary)
+    return summary
+
+
+# ----------------------------------------------------------------------------- command line
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the ``sweep`` subcommand's arguments to ``parser``.
+
+    Examples
+    --------
+    >>> p = add_arguments(argparse.ArgumentParser(prog="mgcosim sweep"))
+    >>> a = p.parse_args(["fig12.toml", "--out", "o", "--workers", "2"])
+    >>> a.spec, a.out, a.workers, a.scheduler
+    ('fig12.toml', 'o', 2, None)
+    """
+    parser.add_argument(
+        "spec",
+        metavar="SPEC.toml",
+        help="the sweep file (format: 'python -m pydoc orchestrator.studies.sweep')",
+    )
+    parser.add_argument("--out", required=True, metavar="DIR", help="output folder (resumable)")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="local worker processes (default: the number of CPUs)",
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run on a Dask cluster: the scheduler address, e.g. tcp://host:8786",
+    )
+    parser.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=DEFAULT_CONNECT_TIMEOUT,
+        metavar="S",
+        help=f"seconds to wait for the scheduler (default {DEFAULT_CONNECT_TIMEOUT:g})",
+    )
+    parser.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="run again the runs recorded as failed",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(func=main)
+    return parser
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the sweep of parsed ``args``; 0 if every run is ok, 1 if some failed.
+
+    Spec and scheduler errors are raised (:class:`SweepError`, :class:`ScenarioError`,
+    both ``ValueError``), for the CLI to print.
+    """
+    df = run_sweep(
+        args.spec,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.no_progress,
+        retry_failed=args.retry_failed,
+        connect_timeout=args.connect_timeout,
+    )
+    counts = df["status"].value_counts()
+    n_ok, n_failed = int(counts.get("ok", 0)), int(counts.get("failed", 0))
+    print(f"{len(df)} runs: {n_ok} ok, {n_failed} failed -> {Path(args.out) / 'summary.csv'}")
+    for _, row in df[df["status"] == "failed"].iterrows():
+        print(f"  failed {row['id']} {row['name']}: {row['error']}")
+    return 0 if n_ok == len(df) else 1
+
+
+def cli_sweep(argv: list[str] | None = None) -> int:
+    """``mgcosim sweep`` as a standalone command (``python -m orchestrator.studies.sweep``)."""
+    parser = add_arguments(
+        argparse.ArgumentParser(
+            prog="mgcosim sweep",
+            description=DESCRIPTION,
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+    )
+    args = parser.parse_args(argv)
+    try:
+        return main(args)
+    except ValueError as exc:
+        print(f"mgcosim sweep: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(cli_sweep())

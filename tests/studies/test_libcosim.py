@@ -1,0 +1,246 @@
+"""Interoperability: the microgrid exported as SSP 1.0, read back, and run by libcosim.
+
+References: the in-memory system that was exported (exact equality of every component,
+start value, connection and link after the round trip, and of our master's run from the
+re-read SSP); libcosim 0.11 (libcosimpy 0.0.6), an independent master, running the exported
+SSP with its fixed-step (Jacobi) algorithm on the single-event study, whose COI frequency
+must equal our Jacobi run's within 1e-9 Hz at every step of the 25 s.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator.analysis import ffc
+from orchestrator.cosim import interop, ssp
+from orchestrator.cosim.delays import LinkModel
+from orchestrator.microgrid import builder as microgrid
+from orchestrator.microgrid import scenario
+from orchestrator.microgrid.scenario import DEFAULT_STEP
+from orchestrator.studies import export
+
+ROOT = Path(__file__).resolve().parents[2]
+SINGLE_EVENT = ROOT / "scenarios" / "single_event.toml"
+F0 = 60.0  # Hz: sup.f_coi is in pu of f0
+
+
+@pytest.fixture(scope="module")
+def study():
+    """The single-event study: scenario, its built system and its exported SSP (packed)."""
+    scn = scenario.load(SINGLE_EVENT)
+    system = microgrid.build(scn, ffc.sets_for(scn))
+    return scn, system
+
+
+@pytest.fixture(scope="module")
+def exported(study, tmp_path_factory):
+    scn, system = study
+    out = tmp_path_factory.mktemp("ssp") / "single_event"
+    packed = export.export_ssp(scn, out, pack=True, system=system)
+    return out, packed
+
+
+def _key(c):
+    return (c.src, c.src_var, c.dst, c.dst_var)
+
+
+def _link(c):
+    lk = c.link
+    return (lk.delay, lk.jitter, lk.loss, lk.seed)
+
+
+def test_export_writes_every_component_parameter_and_connection(study, exported):
+    scn, system = study
+    out, _ = exported
+    comps, conns, step = interop.load_ssp(out)
+    assert step == scn.step
+    assert [c.name for c in comps] == [c.name for c in system.components]
+    assert len(comps) == 10
+    for got, want in zip(comps, system.components, strict=True):
+        assert got.fmu == out / "resources" / f"{Path(want.fmu).stem}.fmu"
+        assert got.fmu.is_file()
+        assert got.fmu.read_bytes() == Path(want.fmu).read_bytes()
+        # every start value, exactly and with its type (bool stays bool)
+        assert got.start == want.start
+        assert {k: type(v) for k, v in got.start.items()} == {
+            k: type(v) for k, v in want.start.items()
+        }
+    assert [_key(c) for c in conns] == [_key(c) for c in system.connections]
+    assert all(c.link.is_ideal and c.link.seed is None for c in conns)  # no delays
+    # the switch states at t = 0 are Network start values
+    net = next(c for c in comps if c.name == "net")
+    states = [net.start[f"sw[{k + 1}]"] for k in range(len(system.switch_states))]
+    assert states == list(system.switch_states)
+
+    # events are not SSP: they are in events.json
+    def fields(events):
+        return [(e.time, e.component, e.variable, e.value) for e in events]
+
+    assert fields(interop.read_events(out)) == fields(system.events)
+    assert [(e.time, e.variable, e.value) for e in interop.read_events(out)] == [
+        (5.0, "sw[11]", True),
+        (15.0, "sw[1]", False),
+    ]
+
+
+def test_packed_ssp_holds_the_same_system(study, exported, tmp_path):
+    _, system = study
+    out, packed = exported
+    assert packed == out.with_name("single_event.ssp")
+    with zipfile.ZipFile(packed) as zf:
+        names = set(zf.namelist())
+    kinds = {Path(c.fmu).stem for c in system.components}
+    assert names == {"SystemStructure.ssd", "events.json"} | {f"resources/{k}.fmu" for k in kinds}
+    copy = tmp_path / "copy.ssp"
+    copy.write_bytes(packed.read_bytes())
+    comps, conns, step = interop.load_ssp(copy)
+    assert [(c.name, c.start) for c in comps] == [(c.name, c.start) for c in system.components]
+    assert [_key(c) for c in conns] == [_key(c) for c in system.connections]
+    assert all(c.fmu.is_file() for c in comps)
+    # libcosim opens the archive itself
+    lc = interop.run_libcosim(packed, 0.002, step)
+    assert np.isfinite(lc["sup.f_coi"].iloc[1:]).all()
+
+
+def test_export_command_defaults_to_the_microgrid_after_the_faults(tmp_path):
+    """What ``mgcosim ssp export OUT`` writes without a scenario: no events."""
+    ssd = export.export_command(tmp_path / "mg")
+    assert ssd == tmp_path / "mg" / "SystemStructure.ssd"
+    comps, conns, step = interop.load_ssp(ssd)
+    assert len(comps) == 10 and len(conns) == 44 and step == DEFAULT_STEP
+    assert interop.read_events(tmp_path / "mg") == []
+    assert ET.parse(ssd).getroot().get("name") == "microgrid"
+
+
+def test_delays_round_trip_as_annotations_that_libcosim_ignores(study, tmp_path):
+    scn, system = study
+    # a delayed variant: the Supervisor's references reach the DGs over lossy links
+    conns = [
+        dataclasses.replace(c, link=LinkModel(delay=0.05, jitter=0.002, loss=0.1, seed=k))
+        if c.src == "sup"
+        else c
+        for k, c in enumerate(system.connections)
+    ]
+    delayed = dataclasses.replace(system, connections=conns)
+    export.export_ssp(scn, tmp_path, system=delayed)
+    root = ET.parse(tmp_path / "SystemStructure.ssd").getroot()
+    links = root.findall(".//ssd:Connection/ssd:Annotations/ssc:Annotation/mg:Link", ssp.NS)
+    assert len(links) == sum(c.src == "sup" for c in conns) == 8
+    _, back, _ = interop.load_ssp(tmp_path)
+    assert [(_key(c), _link(c)) for c in back] == [(_key(c), _link(c)) for c in conns]
+    # libcosim loads the annotated SSD (and runs it without delays)
+    lc = interop.run_libcosim(tmp_path, 0.002, scn.step)
+    assert np.isfinite(lc["sup.f_coi"].iloc[1:]).all()
+
+
+def test_master_run_from_reread_ssp_equals_in_memory_run(study, exported):
+    scn, system = study
+    out, _ = exported
+    stop = 6.0  # includes TSW4 closing at 5 s
+    events = [e for e in system.events if e.time <= stop]
+    record = [("sup", "f_coi"), ("net", "Vmag[1]"), ("sg1", "P_e"), ("ig1", "P_IG")]
+    ours = interop.run_master(
+        system.components, system.connections, scn.step, stop, events, record, "feedthrough"
+    )
+    comps, conns, step = interop.load_ssp(out)
+    again = interop.run_master(
+        comps,
+        conns,
+        step,
+        stop,
+        [e for e in interop.read_events(out) if e.time <= stop],
+        record,
+        "feedthrough",
+    )
+    assert ours.ok and again.ok, (ours.error, again.error)
+    assert again.data.equals(ours.data)
+    assert np.ptp(ours.data["sup.f_coi"]) * F0 > 0.01  # the operation moved the frequency
+
+
+def test_libcosim_runs_the_single_event_study_like_our_jacobi_master(study, exported):
+    """libcosim and our master (Jacobi) on the exported SSP: COI frequency within 1e-9 Hz.
+
+    libcosim's observer samples ``sup.f_coi`` at t_{k+1} as read right after the step
+    t_k -> t_{k+1}: computed from the SG speeds the Supervisor was given at t_k (a
+    direct-feedthrough output in a Jacobi step).  Our master records at t_k after the
+    inputs at t_k are set: the same value.  So libcosim's sample k + 1 is compared with
+    our sample k, for every step of the study.
+    """
+    scn, _ = study
+    out, _ = exported
+    events = interop.read_events(out)
+    comps, conns, step = interop.load_ssp(out)
+
+    wall = time.perf_counter()
+    lc = interop.run_libcosim(out, scn.stop_time, step, events, observe=[("sup", "f_coi")])
+    t_lc = time.perf_counter() - wall
+    wall = time.perf_counter()
+    ours = interop.run_master(comps, conns, step, scn.stop_time, events, [("sup", "f_coi")])
+    t_ours = time.perf_counter() - wall
+    assert ours.ok, ours.error
+    print(f"\n25 s single-event study: libcosim {t_lc:.2f} s, our master {t_ours:.2f} s")
+
+    n = round(scn.stop_time / step)
+    assert len(lc) == len(ours.data) == n + 1
+    np.testing.assert_allclose(lc.index.to_numpy(), ours.data.index.to_numpy(), rtol=0, atol=1e-12)
+    f_lc = lc["sup.f_coi"].to_numpy()[1:] * F0  # t_1 .. t_n
+    f_ours = ours.data["sup.f_coi"].to_numpy()[:-1] * F0  # t_0 .. t_{n-1}
+    assert np.isfinite(f_lc).all() and np.isfinite(f_ours).all()
+    diff = np.abs(f_lc - f_ours)
+    print(f"max |f_coi(libcosim) - f_coi(ours)| = {diff.max():.3e} Hz over {n} steps")
+    assert diff.max() <= 1e-9, (
+        f"largest difference {diff.max():.3e} Hz at t = {ours.data.index[np.argmax(diff)]} s"
+    )
+    # the comparison covers both operations: the frequency moves after each
+    t = ours.data.index.to_numpy()[:-1]
+    for t_op in (5.0, 15.0):
+        window = (t > t_op) & (t < t_op + 1.0)
+        assert np.ptp(f_ours[window]) > 0.01
+
+
+def test_bad_connection_is_a_clear_error(exported, tmp_path):
+    out, _ = exported
+    text = (out / "SystemStructure.ssd").read_text()
+    bad = text.replace('endElement="net"', 'endElement="nett"', 1)
+    assert bad != text
+    (tmp_path / "resources").symlink_to(out / "resources")
+    (tmp_path / "SystemStructure.ssd").write_text(bad)
+    with pytest.raises(ValueError, match="no component named 'nett'"):
+        ssp.read_ssd(tmp_path)
+    with pytest.raises(RuntimeError, match="libcosim could not load"):
+        interop.run_libcosim(tmp_path, 0.01, 1e-3)
+
+
+def test_unknown_connector_is_a_clear_error(exported, tmp_path):
+    """A connection to a connector the component does not have: named by every reader.
+
+    (ssp.read_ssd does not check connector names yet; our master then refuses the run.)
+    """
+    out, _ = exported
+    text = (out / "SystemStructure.ssd").read_text()
+    bad = text.replace('endConnector="I_re[1]"', 'endConnector="I_rx[1]"', 1)
+    assert bad != text
+    (tmp_path / "resources").symlink_to(out / "resources")
+    (tmp_path / "SystemStructure.ssd").write_text(bad)
+    with pytest.raises(ValueError, match=r"'I_rx\[1\]'"):
+        comps, conns, step = interop.load_ssp(tmp_path)
+        interop.run_master(comps, conns, step, 0.01)
+    with pytest.raises(RuntimeError, match=r"No connector named: 'I_rx\[1\]'"):
+        interop.run_libcosim(tmp_path, 0.01, 1e-3)
+
+
+def test_libcosim_refuses_an_event_off_the_step_grid(exported):
+    out, _ = exported
+    from orchestrator.cosim.master import Event
+
+    with pytest.raises(ValueError, match="not on the step grid"):
+        interop.run_libcosim(out, 0.01, 1e-3, [Event(0.0025, "net", "sw[11]", True)])
+    with pytest.raises(ValueError, match="no variable 'sw\\[99\\]'"):
+        interop.run_libcosim(out, 0.01, 1e-3, [Event(0.002, "net", "sw[99]", True)])
