@@ -18,6 +18,7 @@ MODULES = [
     "orchestrator.microgrid.supervisor",
     "orchestrator.studies.sweep",
     "orchestrator.microgrid.signals",
+    "orchestrator.microgrid.network",
     "orchestrator.analysis.aggregate",
 ]
 

@@ -62,7 +62,7 @@ file, line and field.  The order of the records defines the FMU's array indices:
 
 Examples
 --------
->>> from orchestrator import network
+>>> from orchestrator.microgrid import network
 >>> mg = network.build_test_microgrid()
 >>> len(mg.nodes), len(mg.branches), len(mg.switches), len(mg.dgs)
 (35, 38, 11, 8)
