@@ -199,8 +199,9 @@ def run_libcosim(
     step: float,
     events: Sequence[Event] = (),
     observe: Sequence[tuple[str, str]] = (("sup", "f_coi"),),
+    sample_every: float | None = None,
 ) -> pd.DataFrame:
-    """Run an SSP with libcosim's fixed-step algorithm and sample variables at every step.
+    """Run an SSP with libcosim's fixed-step algorithm and sample variables.
 
     Parameters
     ----------
@@ -218,19 +219,26 @@ def run_libcosim(
         ignored; an event at t = 0 takes effect at the first step, after initialization.
     observe : sequence of (component, variable)
         Real, Integer or Boolean variables.
+    sample_every : float, optional
+        Sampling interval (s), a whole multiple of ``step`` that divides ``stop_time``;
+        default every step.  libcosim steps several steps per call between samples (and
+        events), which is what makes runs at small steps affordable.
 
     Returns
     -------
     pandas.DataFrame
-        Index ``time`` (s) = 0, h, ..., stop_time; one column ``"comp.var"`` per observed
-        variable: the value libcosim read after the initialization (t = 0) and after each
-        step (its observers' samples).
+        Index ``time`` (s) = 0, n h, 2 n h, ..., stop_time (n = sample_every / step); one
+        column ``"comp.var"`` per observed variable: the value libcosim read after the
+        initialization (t = 0, from a time-series observer that records the initialization
+        sample) and after each step (its last-value observer).  libcosimpy 0.0.6 has no
+        time series of Booleans, so a Boolean's t = 0 value is NaN (its later samples are
+        0.0 or 1.0).
 
     Raises
     ------
     ValueError
-        For an unknown component or variable, an event off the step grid, or a step that
-        does not match the SSD's.
+        For an unknown component or variable, an event off the step grid, a sampling
+        interval off the step grid, or a step that does not match the SSD's.
     RuntimeError
         If libcosim fails to load or to step (with its last error message).
     """
@@ -316,19 +324,55 @@ def run_libcosim(
             if not ok:
                 raise RuntimeError(f"libcosim override failed: {get_last_error_message()}")
 
-    rows = np.full((n_steps + 1, len(targets)), np.nan)
-    for k in range(n_steps):
+    every = 1 if sample_every is None else _step_index(sample_every, step, "sample_every")
+    if every < 1 or n_steps % every:
+        raise ValueError(
+            f"sample_every = {sample_every!r} must be a whole multiple of step = {step!r} "
+            f"that divides stop_time = {stop_time!r}"
+        )
+    # the initialization sample (step 0) of every Real and Integer: a time-series observer
+    # keeps it, the last-value observer has overwritten it after the first step
+    series = CosimObserver.create_time_series(buffer_size=4)
+    ex.add_observer(series)
+    initial = []
+    for idx, ref, vtype in targets:
+        ok = vtype != CosimVariableType.BOOLEAN and series.start_time_series(idx, ref, vtype)
+        initial.append(ok)
+
+    rows = np.full((n_steps // every + 1, len(targets)), np.nan)
+    # the first step alone: the initialization sample is read before the series' buffer
+    # (a few samples) rolls over
+    stops = sorted({1} | {k for k in pending if k > 0} | set(range(every, n_steps + 1, every)))
+    k = 0
+    for stop in stops:
         apply(k)
-        if not ex.step(1):
+        if not ex.step(stop - k):
             raise RuntimeError(
                 f"libcosim step from t = {k * step:.6f} s failed: {get_last_error_message()}"
             )
-        if k == 0 and ex.status().current_time != h_ns:
+        if ex.status().current_time != stop * h_ns:
             raise ValueError(
-                f"libcosim's step is {ex.status().current_time} ns, not step = {step!r}: the "
-                "SSD's FixedStepAlgorithm baseStepSize differs"
+                f"libcosim is at {ex.status().current_time} ns after {stop} steps of "
+                f"step = {step!r}: the SSD's FixedStepAlgorithm baseStepSize differs"
             )
-        rows[k + 1] = sample()
+        if k == 0:
+            for j, (idx, ref, vtype) in enumerate(targets):
+                if not initial[j]:
+                    continue
+                get = (
+                    series.time_series_real_samples
+                    if vtype == CosimVariableType.REAL
+                    else series.time_series_integer_samples
+                )
+                # (libcosim returns nothing when asked for a single sample)
+                steps_, _, values = get(idx, ref, 0, 2)
+                if not len(steps_) or steps_[0] != 0:
+                    raise RuntimeError(f"libcosim kept no initialization sample of {observe[j]}")
+                rows[0, j] = float(values[0])
+                series.stop_time_series(idx, ref, vtype)
+        k = stop
+        if k % every == 0:
+            rows[k // every] = sample()
     cols = [f"{c}.{v}" for c, v in observe]
-    times = pd.Index(np.arange(n_steps + 1, dtype=np.int64) * h_ns / 1e9, name="time")
+    times = pd.Index(np.arange(0, n_steps + 1, every, dtype=np.int64) * h_ns / 1e9, name="time")
     return pd.DataFrame(rows, index=times, columns=cols)

@@ -244,3 +244,52 @@ def test_libcosim_refuses_an_event_off_the_step_grid(exported):
         interop.run_libcosim(out, 0.01, 1e-3, [Event(0.0025, "net", "sw[11]", True)])
     with pytest.raises(ValueError, match="no variable 'sw\\[99\\]'"):
         interop.run_libcosim(out, 0.01, 1e-3, [Event(0.002, "net", "sw[99]", True)])
+
+
+def test_libcosim_gives_the_values_after_initialization_at_t0(study, exported):
+    """Row t = 0 of run_libcosim: the values libcosim read after initialization.
+
+    Reference: our master's record at t = 0 (taken after the initialization, before the
+    first step) on the same exported system; a Real of each FMU kind and the Network's
+    voltages, which the initialization computes (they are not start values).
+    """
+    out, _ = exported
+    comps, conns, step = interop.load_ssp(out)
+    observe = [
+        ("sup", "f_coi"),
+        ("net", "Vmag[2]"),
+        ("net", "V_re[1]"),
+        ("sg1", "P_e"),
+        ("ig2", "P_IG"),
+    ]
+    lc = interop.run_libcosim(out, 2 * step, step, observe=observe)
+    ours = interop.run_master(comps, conns, step, 2 * step, record=observe)
+    assert ours.ok, ours.error
+    first = lc.iloc[0]
+    assert np.isfinite(first.to_numpy()).all(), first.to_dict()
+    want = ours.data.iloc[0][first.index]
+    np.testing.assert_allclose(first.to_numpy(), want.to_numpy(), rtol=0, atol=1e-12)
+    assert first["net.Vmag[2]"] > 0.9  # computed in the initialization, not a zero default
+
+
+def test_libcosim_sampled_every_n_steps_equals_every_step(exported):
+    """``sample_every``: libcosim steps several steps per call; the samples are those of the
+    run sampled at every step (an event between two samples included)."""
+    out, _ = exported
+    from orchestrator.cosim.master import Event
+
+    step = DEFAULT_STEP
+    events = [Event(0.0035, "net", "sw[11]", True)]  # between two samples 2 ms apart
+    observe = [("sup", "f_coi"), ("net", "Vmag[2]"), ("net", "energized[1]")]
+    every = interop.run_libcosim(out, 0.01, step, events, observe)
+    sampled = interop.run_libcosim(out, 0.01, step, events, observe, sample_every=0.002)
+    assert len(sampled) == 6 and len(every) == 21
+    np.testing.assert_allclose(sampled.index.to_numpy(), [0, 0.002, 0.004, 0.006, 0.008, 0.01])
+    pd_equal = every.iloc[::4].to_numpy()
+    np.testing.assert_array_equal(sampled.to_numpy(), pd_equal)
+    assert np.ptp(sampled["net.Vmag[2]"].iloc[1:]) > 1e-4  # the event moved the voltages
+    # a Boolean has no initialization sample through libcosimpy (documented), later 0 or 1
+    assert np.isnan(sampled["net.energized[1]"].iloc[0])
+    assert set(sampled["net.energized[1]"].iloc[1:]) <= {0.0, 1.0}
+    with pytest.raises(ValueError, match="sample_every"):
+        interop.run_libcosim(out, 0.01, step, observe=observe, sample_every=0.003)
