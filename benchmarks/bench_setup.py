@@ -1,0 +1,288 @@
+"""Per-run set-up: from the command to the first co-simulation step (issue 14, item 3).
+
+Usage::
+
+    MGCOSIM_FMU_DIR=<dir with the FMUs> PYTHONPATH=<repo> python benchmarks/bench_setup.py \
+        [--repeat 3] [--sweep-workers 2]
+
+Three measurements, each in fresh processes:
+
+1. ``mgcosim run scenarios/single_event.toml --case 1`` as a new process (the same
+   ``orchestrator.cli.main`` the ``mgcosim`` script calls), with an empty set-up cache
+   (a new ``MGCOSIM_CACHE_DIR``) and again with the cache that run left (warm);
+2. the same with the disk cache switched off (``MGCOSIM_CACHE=off``), the reference of
+   what the cache saves, and the floor: a process that only imports the master (numpy,
+   pandas, fmpy);
+3. a sweep (``run_sweep``, local pool) of the single-event study cut to one operation,
+   over the FFC model error ``e`` and the delay ``dT_d``, with an empty cache and a warm
+   one: the set-up of every run in its worker, from the call of the run to its first step
+   (the first run on each worker, which imports the modules, included).
+
+The times come from ``orchestrator.cosim.timeline`` marks (``MGCOSIM_TIMELINE``): the parent
+takes the clock just before it starts the process; the child marks each set-up stage; the
+first step is marked where the master starts stepping (its progress bar is created just
+before the first ``doStep``; a ``"first step"`` mark of the master itself is used when it
+has one).  A cold run is stopped once it has taken its first step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+HERE = Path(__file__).resolve().parent
+#: the stages a run marks, in order (orchestrator.cosim.timeline)
+STAGES = [
+    ("cli", "interpreter start-up"),
+    ("modules imported", "imports"),
+    ("operating point", "operating point (power flow)"),
+    ("ffc designed", "FFC designs (linearization, p(s), (28)-(29))"),
+    ("system built", "system assembly (Norton admittances, events)"),
+    ("master start", "imports of the master, its construction"),
+    ("first step", "master: FMU instantiation and initialization"),
+]
+
+
+# ---------------------------------------------------------------- in the child processes
+
+
+def _hook_first_step() -> None:
+    """Mark "first step" when the master creates its progress bar (just before stepping)."""
+    import tqdm
+
+    from orchestrator.cosim import timeline
+
+    class _Marked(tqdm.tqdm):
+        def __init__(self, *args, **kwargs):
+            timeline.mark("first step")
+            super().__init__(*args, **kwargs)
+
+    tqdm.tqdm = _Marked
+
+
+def timed_simulate(scn, out=None, progress=False):
+    """A sweep runner (``bench_setup:timed_simulate``): ``ffc.simulate`` with the marks."""
+    from orchestrator.cosim import timeline
+
+    timeline.mark("run start")
+    _hook_first_step()
+    from orchestrator.analysis import ffc
+
+    timeline.mark("modules imported")
+    return ffc.simulate(scn, out=out, progress=True)  # progress: the bar marks the first step
+
+
+def _child(argv: list[str]) -> int:
+    from orchestrator.cosim import timeline
+
+    timeline.mark("cli")
+    _hook_first_step()
+    from orchestrator.cli import main
+
+    return main(argv)
+
+
+# ---------------------------------------------------------------- in the parent
+
+
+def _env(**extra: str) -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    env.pop("MGCOSIM_CACHE", None)
+    env.update(extra)
+    return env
+
+
+def _events(path: Path, pid: int | None = None) -> list[tuple[float, str]]:
+    from orchestrator.cosim import timeline
+
+    if not path.exists():
+        return []
+    return [(t, e) for t, p, e in timeline.read(path) if pid is None or p == pid]
+
+
+def cold_run(cache_dir: Path | None, work: Path, tag: str) -> dict[str, float]:
+    """One ``mgcosim run`` process, stopped after its first step; the time of each mark."""
+    log = work / f"{tag}.timeline"
+    env = _env(MGCOSIM_TIMELINE=str(log))
+    if cache_dir is None:
+        env["MGCOSIM_CACHE"] = "off"
+    else:
+        env["MGCOSIM_CACHE_DIR"] = str(cache_dir)
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--child", "run"]
+    cmd += [str(ROOT / "scenarios" / "single_event.toml"), "--case", "1"]
+    cmd += ["--out", str(work / f"{tag}.out")]
+    t0 = time.time()
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        while proc.poll() is None:
+            if any(e == "first step" for _, e in _events(log)):
+                break
+            time.sleep(0.005)
+        else:
+            err = proc.stderr.read().decode() if proc.stderr else ""
+            raise RuntimeError(f"the run ended before its first step:\n{err}")
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+        proc.wait(timeout=60)
+    marks: dict[str, float] = {}
+    for t, e in _events(log):
+        marks.setdefault(e, t - t0)
+    return marks
+
+
+def floor(work: Path) -> float:
+    """A process that only imports the master (python, numpy, pandas, fmpy)."""
+    t0 = time.perf_counter()
+    subprocess.run(
+        [sys.executable, "-c", "import orchestrator.cosim.master"], env=_env(), check=True
+    )
+    return time.perf_counter() - t0
+
+
+def _stages(marks: dict[str, float]) -> list[tuple[str, float]]:
+    out, last = [], 0.0
+    for key, label in STAGES:
+        if key in marks:
+            out.append((label, marks[key] - last))
+            last = marks[key]
+    return out
+
+
+def print_cold(label: str, runs: list[dict[str, float]]) -> float:
+    import statistics
+
+    total = [r["first step"] for r in runs]
+    print(
+        f"\n{label}: set-up {statistics.median(total):.3f} s (median of {len(runs)}; "
+        f"{', '.join(f'{x:.3f}' for x in total)})"
+    )
+    for stage, _ in _stages(runs[0]):
+        vals = [dict(_stages(r)).get(stage, float("nan")) for r in runs]
+        print(f"    {statistics.median(vals):7.3f} s  {stage}")
+    return statistics.median(total)
+
+
+def sweep_setup(cache_dir: Path, work: Path, tag: str, workers: int) -> list[dict]:
+    """A sweep on the local pool; per run: its worker, and its set-up stages."""
+    os.environ.pop("MGCOSIM_CACHE", None)
+    os.environ["MGCOSIM_CACHE_DIR"] = str(cache_dir)
+    log = work / f"{tag}.timeline"
+    os.environ["MGCOSIM_TIMELINE"] = str(log)
+    if str(HERE) not in sys.path:
+        sys.path.insert(0, str(HERE))
+    from orchestrator.microgrid import scenario
+    from orchestrator.studies.sweep import SweepSpec, run_sweep
+
+    base = scenario.load(ROOT / "scenarios" / "single_event.toml")
+    base = base.with_changes(case=1, stop_time=5.2, operations=base.operations[:1], decimation=50)
+    spec = SweepSpec(base, grid={"e": [-0.4, 0.0, 0.4], "dT_d": [0.0, 0.1]})
+    try:
+        df = run_sweep(
+            spec,
+            work / f"{tag}.sweep",
+            workers=workers,
+            progress=False,
+            runner="bench_setup:timed_simulate",
+        )
+    finally:
+        del os.environ["MGCOSIM_TIMELINE"]
+    bad = df[df["status"] != "ok"]
+    if len(bad):
+        raise RuntimeError(f"sweep runs failed: {bad[['name', 'error']].to_dict('records')}")
+    from orchestrator.cosim import timeline
+
+    by_pid: dict[int, list[tuple[float, str]]] = {}
+    for t, pid, e in timeline.read(log):
+        by_pid.setdefault(pid, []).append((t, e))
+    runs = []
+    for pid, evs in by_pid.items():
+        current: dict | None = None
+        for t, e in evs:
+            if e == "run start":
+                current = {
+                    "pid": pid,
+                    "first_on_worker": not runs or all(r["pid"] != pid for r in runs),
+                    "run start": t,
+                }
+            elif current is not None:
+                current.setdefault(e, t)
+                if e == "first step":
+                    runs.append(current)
+                    current = None
+    return runs
+
+
+def print_sweep(label: str, runs: list[dict]) -> float:
+    print(
+        f"\n{label}: {len(runs)} runs, set-up of each (from the call of the run to its first step):"
+    )
+    keys = [k for k, _ in STAGES[1:]]
+    print("    worker  first  " + "  ".join(f"{k[:14]:>14}" for k in keys) + "     total")
+    worst = 0.0
+    for r in sorted(runs, key=lambda r: r["run start"]):
+        last, cells = r["run start"], []
+        for k in keys:
+            if k in r:
+                cells.append(f"{r[k] - last:14.3f}")
+                last = r[k]
+            else:
+                cells.append(f"{'-':>14}")
+        total = r["first step"] - r["run start"]
+        worst = max(worst, total)
+        print(
+            f"    {r['pid']:>6}  {'yes' if r['first_on_worker'] else 'no':>5}  "
+            + "  ".join(cells)
+            + f"  {total:8.3f}"
+        )
+    print(f"    largest: {worst:.3f} s")
+    return worst
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeat", type=int, default=3, help="cold runs of each kind")
+    ap.add_argument("--sweep-workers", type=int, default=2, help="workers of the sweep")
+    ap.add_argument("--no-sweep", action="store_true", help="only the cold runs")
+    args = ap.parse_args(argv)
+    work = Path(tempfile.mkdtemp(prefix="bench_setup_"))
+    print(f"CPUs: {os.cpu_count()}; load average {os.getloadavg()[0]:.2f}; work folder {work}")
+    fl = sorted(floor(work) for _ in range(args.repeat))
+    print(
+        f"floor (python + numpy + pandas + fmpy, import of the master): "
+        f"{fl[len(fl) // 2]:.3f} s (median of {len(fl)})"
+    )
+    empty, warm, off = [], [], []
+    for k in range(args.repeat):
+        cache = work / f"cache{k}"
+        empty.append(cold_run(cache, work, f"empty{k}"))
+        warm.append(cold_run(cache, work, f"warm{k}"))
+        off.append(cold_run(None, work, f"off{k}"))
+    print_cold("cold `mgcosim run single_event --case 1`, disk cache off (reference)", off)
+    print_cold("cold `mgcosim run single_event --case 1`, empty cache", empty)
+    print_cold("cold `mgcosim run single_event --case 1`, warm cache", warm)
+    if not args.no_sweep:
+        cache = work / "sweep_cache"
+        print_sweep(
+            f"sweep on {args.sweep_workers} local workers, empty cache",
+            sweep_setup(cache, work, "sweep_empty", args.sweep_workers),
+        )
+        print_sweep(
+            f"sweep on {args.sweep_workers} local workers, warm cache",
+            sweep_setup(cache, work, "sweep_warm", args.sweep_workers),
+        )
+    print(f"\nload average after: {os.getloadavg()[0]:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] == "--child":
+        sys.exit(_child(sys.argv[2:]))
+    sys.exit(main())
