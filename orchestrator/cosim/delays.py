@@ -70,26 +70,64 @@ class LinkModel:
         return self.delay == 0 and self.jitter == 0 and self.loss == 0
 
     def arrival(self, t_send: float) -> float | None:
-        """Arrival time of a packet sent at ``t_send``, or None if it is lost."""
+        """Arrival time of a packet sent at ``t_send``, or None if it is lost.
+
+        Draws from the model's own generator (seeded once, when the model is made); a
+        run uses :meth:`sampler` instead, so that every run of a master starts the
+        stream afresh."""
+        return self._arrive(t_send, *self._draw(self._rng))
+
+    def sampler(self):
+        """A fresh ``arrival(t_send)`` function with its own generator seeded by ``seed``.
+
+        Returns
+        -------
+        callable
+            ``arrival(t_send) -> float | None``, the same stream of draws as a new
+            :class:`LinkModel` with this seed would give.
+        """
+        rng = np.random.default_rng(self.seed)
+        return lambda t_send: self._arrive(t_send, *self._draw(rng))
+
+    def draw(self, rng: np.random.Generator) -> tuple[bool, float]:
+        """One packet's draws: (lost, extra delay), from ``rng``."""
+        return self._draw(rng)
+
+    def _draw(self, rng: np.random.Generator) -> tuple[bool, float]:
         # draw both numbers for every packet so that loss and jitter streams stay aligned
-        u = self._rng.random()
-        extra = self._rng.exponential(self.jitter) if self.jitter > 0 else 0.0
-        if u < self.loss:
-            return None
+        u = rng.random()
+        extra = rng.exponential(self.jitter) if self.jitter > 0 else 0.0
+        return bool(u < self.loss), float(extra)
+
+    def arrive(self, t_send: float, extra: float) -> float:
+        """Arrival time of a packet sent at ``t_send`` with the extra (jitter) delay
+        ``extra``: ``t_send + delay + extra``, rounded up to the quantum if there is one."""
         t = t_send + self.delay + extra
         if self.quantum:
             k = math.ceil((t - 1e-9 * self.quantum) / self.quantum)
             t = k * self.quantum
         return t
 
+    def _arrive(self, t_send: float, lost: bool, extra: float) -> float | None:
+        return None if lost else self.arrive(t_send, extra)
+
 
 class DelayLine:
-    """The packets in flight on one link and the value the receiver holds."""
+    """The packets in flight on one link and the value the receiver holds.
 
-    __slots__ = ("model", "queue", "held", "held_sent", "last_sent", "last_lost")
+    The packet sent at t carries the last value sent at t: a second send at the same time
+    updates it, wherever it is (in flight, or already delivered and held).
+    """
+
+    __slots__ = ("model", "queue", "held", "held_sent", "last_sent", "last_lost", "_arrival")
 
     def __init__(self, model: LinkModel, initial: float):
         self.model = model
+        self._arrival = model.sampler()
+        self.reset(initial)
+
+    def reset(self, initial: float) -> None:
+        """Hold ``initial``, nothing in flight, nothing sent yet (the start of a run)."""
         self.queue: deque[tuple[float, float, float]] = deque()  # (arrival, sent, value)
         self.held = initial
         self.held_sent = -math.inf
@@ -99,11 +137,15 @@ class DelayLine:
     def send(self, t: float, value: float) -> None:
         """Send ``value`` at time ``t`` (a second send at the same time updates the packet)."""
         if t == self.last_sent:
-            if not self.last_lost and self.queue and self.queue[-1][1] == t:
+            if self.last_lost:
+                return
+            if self.queue and self.queue[-1][1] == t:
                 self.queue[-1] = (self.queue[-1][0], t, value)
+            elif self.held_sent == t:  # delivered already: the receiver holds the update
+                self.held = value
             return
         self.last_sent = t
-        arrival = self.model.arrival(t)
+        arrival = self._arrival(t)
         self.last_lost = arrival is None
         if arrival is not None:
             self.queue.append((arrival, t, value))

@@ -51,15 +51,20 @@ __all__ = [
     "Component",
     "Connection",
     "Event",
+    "Delivery",
     "Signal",
     "RotatingInput",
     "SimulationError",
     "Result",
     "Master",
     "ORDERINGS",
+    "ENGINES",
+    "record_mask",
+    "write_result",
 ]
 
 ORDERINGS = ("jacobi", "feedthrough")
+ENGINES = ("python",)
 _STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal"}
 
 _libc = ctypes.CDLL(None)
@@ -100,6 +105,23 @@ class Event:
     component: str = field(compare=False)
     variable: str | dict = field(compare=False)
     value: float | bool | None = field(compare=False, default=None)
+
+
+@dataclass
+class Delivery:
+    """Events sent together over a link at ``t_send`` (a packet): they apply at its
+    arrival ``link.arrive(t_send, extra)``, ``extra`` being the link's seeded jitter draw
+    for this packet.  ``events`` carry that arrival as their time."""
+
+    link: LinkModel
+    t_send: float
+    extra: float
+    events: list[Event]
+
+    @property
+    def arrival(self) -> float:
+        """When the events apply."""
+        return self.link.arrive(self.t_send, self.extra)
 
 
 @dataclass
@@ -156,6 +178,8 @@ class Result:
     error: SimulationError | None
     steps: int
     wall_time: float
+    #: what the system's builder wants the run's summary to show (``Master(notes=...)``)
+    notes: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -408,13 +432,18 @@ class Master:
     record : list of (component, variable), optional
         What to record; default: every output of every component.
     decimation : int
-        Record every n-th communication point.
+        Record the communication points at t0 + j decimation h (j = 0, 1, ...).
     signals : sequence of Signal, optional
         Continuous external inputs.
     progress : bool
         Show a progress bar on the terminal (stderr).
     rotating_inputs : sequence of RotatingInput, optional
         Phasor inputs whose derivative is sent every step (input extrapolation).
+    engine : {"python"}
+        The loop that steps the FMUs.
+    notes : dict, optional
+        Copied into every :class:`Result` (counts the system's builder reports, for
+        example deliveries dropped because they arrive after the stop time).
 
     Examples
     --------
@@ -437,7 +466,13 @@ class Master:
         signals: Sequence[Signal] = (),
         progress: bool = False,
         rotating_inputs: Sequence[RotatingInput] = (),
+        engine: str = "python",
+        notes: dict | None = None,
     ):
+        if engine not in ENGINES:
+            raise ValueError(f"engine = {engine!r} must be one of {ENGINES}")
+        self.engine = engine
+        self.notes = dict(notes or {})
         if not (math.isfinite(step) and step > 0):
             raise ValueError(f"step = {step!r} must be finite and > 0")
         if ordering not in ORDERINGS:
@@ -549,8 +584,15 @@ class Master:
             ]
             return _Get(self.units[n], names, self.bus, start, sends, self.bus_view)
 
-        # a plain read of everything (before initialization: fills the bus)
-        self.read_all = [make_get(n, names) for n, names in reads.items() if names]
+        # a plain read of everything (before the initial values propagate: fills the bus
+        # and gives the delay lines the value they hold until the first packet arrives);
+        # it sends nothing, so the first packet on each line is the one sent at t0
+        self.read_all = []
+        for n, names in reads.items():
+            if names:
+                g = make_get(n, names)
+                g.sends = []
+                self.read_all.append(g)
 
         plan: list[object] = []
         if self.ordering == "jacobi":
@@ -712,7 +754,8 @@ class Master:
                 raise ValueError(f"event {e} is outside [{start_time}, {stop_time}]")
         wall = _time.perf_counter()
         grid = self._time_grid(start_time, stop_time, events)
-        n_rec = (len(grid) - 1) // self.decimation + 1
+        recorded = record_mask(grid, start_time, self.step, self.decimation)
+        n_rec = int(recorded.sum())
         rows = np.full((n_rec, len(getattr(self, "record_idx", [])) or 1), np.nan)
         times = np.full(n_rec, np.nan)
         error: SimulationError | None = None
@@ -729,8 +772,7 @@ class Master:
             for g in self.read_all:
                 g(start_time)
             for c, line in self.lines:
-                line.held = float(self.bus_view[self.index[(c.src, c.src_var)]])
-                line.queue.clear()
+                line.reset(float(self.bus_view[self.index[(c.src, c.src_var)]]))
             # initial values: propagate through the links (twice: feedthrough chains)
             for _ in range(2):
                 self._evaluate(start_time)
@@ -751,7 +793,7 @@ class Master:
             for k in range(len(grid) - 1):
                 t, t_next = grid[k], grid[k + 1]
                 self._evaluate(t, ev)
-                if k % self.decimation == 0:
+                if recorded[k]:
                     times[rec] = t
                     rows[rec] = self.bus_view[self.record_idx]
                     rec += 1
@@ -765,7 +807,7 @@ class Master:
                     bar.update(min(1000, len(grid) - 1 - bar.n))
             t = grid[-1]
             self._evaluate(t, ev)
-            if (len(grid) - 1) % self.decimation == 0:
+            if recorded[-1]:
                 times[rec] = t
                 rows[rec] = self.bus_view[self.record_idx]
                 rec += 1
@@ -781,7 +823,7 @@ class Master:
         data = pd.DataFrame(
             rows[:rec, : len(cols)], index=pd.Index(times[:rec], name="time"), columns=cols
         )
-        result = Result(data, error, k_done, _time.perf_counter() - wall)
+        result = Result(data, error, k_done, _time.perf_counter() - wall, dict(self.notes))
         if out is not None:
             write_result(result, out)
         return result
@@ -810,6 +852,35 @@ class Master:
             self._apply_events(ev, t)
         for action in plan[split:]:
             action(t)
+
+
+def record_mask(grid: np.ndarray, t0: float, step: float, decimation: int) -> np.ndarray:
+    """Which communication points are recorded: those at t0 + j decimation h.
+
+    A point is on the regular grid when it is within 1e-9 h of t0 + k h (k the nearest
+    integer, ties to even); it is recorded when k is a multiple of ``decimation``.  Points
+    that an event adds off the grid are not recorded, so they shift no later sample.
+
+    Parameters
+    ----------
+    grid : numpy.ndarray
+        The communication points.
+    t0, step : float
+        Start time and communication step h.
+    decimation : int
+
+    Returns
+    -------
+    numpy.ndarray of bool
+
+    Examples
+    --------
+    >>> record_mask(np.array([0.0, 0.1, 0.15, 0.2]), 0.0, 0.1, 2).tolist()
+    [True, False, False, True]
+    """
+    k = np.rint((grid - t0) / step)
+    regular = np.abs(grid - (t0 + k * step)) <= 1e-9 * step
+    return regular & (k.astype(np.int64) % int(decimation) == 0)
 
 
 def write_result(result: Result, out: Path) -> None:

@@ -29,6 +29,7 @@ from orchestrator.cosim.delays import LinkModel
 from orchestrator.cosim.master import (
     Component,
     Connection,
+    Delivery,
     Event,
     Master,
     Result,
@@ -70,6 +71,10 @@ class System:
     switch_states: tuple[bool, ...]
     sg: list[str] = field(default_factory=list)
     ig: list[str] = field(default_factory=list)
+    #: the FFC deliveries over the scenario's link that were not lost (also those that
+    #: arrive after the stop time), and how many of them arrive after it (dropped)
+    deliveries: list[Delivery] = field(default_factory=list)
+    dropped_deliveries: int = 0
 
 
 def operating_point(
@@ -363,13 +368,21 @@ def build(scn: Scenario, ffc_sets=None) -> System:
 
 
 def _ffc_deliveries(scn: Scenario, system: System, ffc_sets) -> list[Event]:
-    """Events that deliver each FFC operation over the scenario's link (slot protocol)."""
+    """Events that deliver each FFC operation over the scenario's link (slot protocol).
+
+    The link's seeded draws (loss, jitter) are made here, one per FFC operation in order;
+    every delivery that is not lost is kept in ``system.deliveries`` (with its draws, so a
+    system FMU can move it with a tunable delay).  A delivery that would arrive after
+    ``scn.stop_time`` is not part of the run: it gives no events and is counted in
+    ``system.dropped_deliveries``.
+    """
     from orchestrator.microgrid import supervisor as sup
 
     link = scn.communication
     model = LinkModel(
         delay=link.delay, jitter=link.jitter, loss=link.loss, seed=link.seed, quantum=scn.step
     )
+    rng = np.random.default_rng(link.seed)
     n_op = sup.sizes()["NOP"]
     events: list[Event] = []
     op_no = 0
@@ -379,13 +392,20 @@ def _ffc_deliveries(scn: Scenario, system: System, ffc_sets) -> list[Event]:
         sg_f, ig_f = ffc_sets(system, k, op)
         op_no += 1
         slot = (op_no - 1) % n_op + 1
-        arrival = model.arrival(op.time)
-        if arrival is None:  # the delivery was lost: this operation has no FFC
+        lost, extra = model.draw(rng)
+        if lost:  # the delivery was lost: this operation has no FFC
             continue
-        arrival = min(arrival, scn.stop_time)
-        for _kind, values in sup.delivery_steps(slot, op_no, sg_f, ig_f):
-            events.append(Event(arrival, "sup", values, None))
-        events.append(Event(arrival, "sup", f"nr[{slot}]", 1.0))
+        arrival = model.arrive(op.time, extra)
+        items = [
+            Event(arrival, "sup", values, None)
+            for _kind, values in sup.delivery_steps(slot, op_no, sg_f, ig_f)
+        ]
+        items.append(Event(arrival, "sup", f"nr[{slot}]", 1.0))
+        system.deliveries.append(Delivery(model, op.time, extra, items))
+        if arrival > scn.stop_time:
+            system.dropped_deliveries += 1
+            continue
+        events += items
     return events
 
 
@@ -429,7 +449,8 @@ def rotating_inputs(system: System, f0: float = 60.0) -> list[RotatingInput]:
 
 def make_master(system: System, scn: Scenario, progress: bool = False) -> Master:
     """The master for a built system (with phasor extrapolation unless the scenario says
-    ``extrapolation = "none"``)."""
+    ``extrapolation = "none"``); its results note the FFC deliveries dropped because they
+    would arrive after the stop time (``dropped_deliveries``)."""
     return Master(
         system.components,
         system.connections,
@@ -440,6 +461,7 @@ def make_master(system: System, scn: Scenario, progress: bool = False) -> Master
         signals=system.signals,
         progress=progress,
         rotating_inputs=rotating_inputs(system) if scn.extrapolation == "phasor" else (),
+        notes={"dropped_deliveries": system.dropped_deliveries},
     )
 
 

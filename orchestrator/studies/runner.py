@@ -47,6 +47,8 @@ def run_scenario(path_or_scn, out: str | Path, progress: bool = True) -> Result:
         "error": result.error.to_dict() if result.error else None,
         "wall_time_s": result.wall_time,
         "steps": result.steps,
+        # FFC deliveries that would arrive after the stop time (not part of the run)
+        "dropped_deliveries": result.notes.get("dropped_deliveries", 0),
     }
     (out / "metrics.json").write_text(json.dumps(summary, indent=2))
     lines = [

@@ -22,7 +22,7 @@ from orchestrator.microgrid import checks
 H = 1e-3
 
 
-def two_generators(delay=0.0, ordering="feedthrough", **link):
+def two_generators(delay=0.0, ordering="feedthrough", record=None, **link):
     """sg1 driven by a dFR ramp; its P_m feeds sg2's dFR over a link."""
     start = checks.sg_operating_point()
     comps = [
@@ -31,7 +31,7 @@ def two_generators(delay=0.0, ordering="feedthrough", **link):
     ]
     conns = [Connection("sg1", "P_m", "sg2", "dFR", LinkModel(delay=delay, quantum=H, **link))]
     signals = [Signal("sg1", "dFR", lambda t: 0.01 * t)]
-    rec = [("sg1", "P_m"), ("sg2", "dFR")]
+    rec = record or [("sg1", "P_m"), ("sg2", "dFR")]
     return Master(comps, conns, step=H, ordering=ordering, record=rec, signals=signals)
 
 
@@ -86,11 +86,19 @@ def test_lossy_link_in_a_run_is_reproducible():
 
 
 def test_events_are_hit_exactly():
-    m = two_generators()
     t_ev = 0.0123456
-    r = m.run(0.03, events=[Event(t_ev, "sg2", "V_im", 0.0)])
-    assert r.ok
-    assert np.any(np.isclose(r.data.index.to_numpy(), t_ev, rtol=0, atol=1e-15))
+    runs = []
+    for t in (t_ev, t_ev + 1e-7, 0.013):
+        m = two_generators(record=[("sg2", "omega"), ("sg2", "P_e")])
+        runs.append(m.run(0.03, events=[Event(t, "sg2", "V_im", 0.0)]))
+    assert all(r.ok for r in runs)
+    # the off-grid event adds one communication point to the 30 steps
+    assert [r.steps for r in runs] == [31, 31, 30]
+    # the event time counts to well below the step: 0.1 us later is another trajectory,
+    # and neither is the run with the event on the next grid point
+    a, b, c = (r.data.to_numpy() for r in runs)
+    assert np.all(a[:13] == b[:13]) and np.all(a[:13] == c[:13])
+    assert np.any(a[13:] != b[13:]) and np.any(b[13:] != c[13:])
 
 
 def test_failure_is_reported_and_partial_results_kept(tmp_path):
@@ -183,3 +191,59 @@ def test_bad_systems_are_refused_with_the_name(tmp_path):
     # a Real output into a Boolean input: mismatched types
     with pytest.raises(ValueError, match=r"n.sw\[1\] is not a Real"):
         Master([*comps, net], [Connection("a", "P_m", "n", "sw[1]")], step=H).run(0.01)
+
+
+# ---------------------------------------------------------------- issue 15, items 8-10
+
+
+def moved_source(delay=0.0, ordering="feedthrough", **link):
+    """sg1's P_e (direct feedthrough from V) feeds sg2's dFR; a signal moves sg1's V_im
+    away from its start value, so the P_e read at t0 after the initial values propagate
+    differs from the P_e read before."""
+    start = checks.sg_operating_point()
+    comps = [
+        Component("sg1", fmu_path("SynchronousGenerator"), dict(start)),
+        Component("sg2", fmu_path("SynchronousGenerator"), dict(start)),
+    ]
+    conns = [Connection("sg1", "P_e", "sg2", "dFR", LinkModel(delay=delay, quantum=H, **link))]
+    v_im = start["V_im"] + 0.05
+    signals = [Signal("sg1", "V_im", lambda t: v_im)]
+    rec = [("sg1", "P_e"), ("sg2", "dFR")]
+    return Master(
+        comps, conns, step=H, ordering=ordering, record=rec, signals=signals, engine="python"
+    )
+
+
+@pytest.mark.parametrize("ordering", ["feedthrough", "jacobi"])
+@pytest.mark.parametrize("n_delay", [1, 5])
+def test_value_sent_at_t0_arrives_at_t0_plus_d(n_delay, ordering):
+    r = moved_source(delay=n_delay * H, ordering=ordering).run(0.02)
+    assert r.ok, r.error
+    src = r.data["sg1.P_e"].to_numpy()
+    dst = r.data["sg2.dFR"].to_numpy()
+    # before t0 + d the receiver holds the value read before the initial values propagated
+    assert np.all(dst[:n_delay] == dst[0]) and dst[0] != src[0]
+    # the value sent at t0 arrives at t0 + d exactly, and so on
+    np.testing.assert_array_equal(dst[n_delay:], src[: len(src) - n_delay])
+
+
+@pytest.mark.parametrize("ordering", ["feedthrough", "jacobi"])
+@pytest.mark.parametrize("link", [{"loss": 1e-12, "seed": 3}, {"jitter": 1e-15, "seed": 3}])
+def test_zero_delay_lossy_link_delivers_same_time_sends(link, ordering):
+    """A zero-delay link with (negligible) loss or jitter delivers what an ideal one does,
+    also the value sent a second time at t0."""
+    ideal = moved_source(ordering=ordering).run(0.01)
+    lossy = moved_source(ordering=ordering, **link).run(0.01)
+    assert ideal.ok and lossy.ok
+    # (a jitter of 1 fs stays within the quantum's rounding tolerance: no extra step)
+    np.testing.assert_array_equal(lossy.data["sg2.dFR"], ideal.data["sg2.dFR"])
+
+
+def test_decimation_samples_time_not_grid_points():
+    """Record on multiples of decimation x h, also after an event off the grid."""
+    m = two_generators()
+    m.decimation = 10
+    r = m.run(0.05, events=[Event(0.0123456, "sg2", "V_im", 0.0)])
+    assert r.ok, r.error
+    t = r.data.index.to_numpy()
+    np.testing.assert_allclose(t, np.arange(6) * 10 * H, rtol=0, atol=1e-15)
