@@ -1,0 +1,183 @@
+"""FMUs of the project's kinds with other structural sizes, compiled on demand and cached.
+
+An FMU kind's sizes (the Network's nodes, switches, DGs, ...; the Supervisor's generators)
+are compile-time dimensions of its variable table (``[dims]`` in ``fmus/<Kind>/model.toml``):
+the modelDescription.xml lists one variable per element, so another feeder needs another
+FMU.  :func:`build_variant` renders the variable table with ``fmus/codegen.py --dim``,
+compiles the bundled C sources with the platform's C compiler (``$CC``, default ``cc``)
+with the project's warning flags, packs a source-code FMU (optionally with resource files,
+e.g. the Network's ``network.txt``) and caches it by content: the key is a hash of the kind,
+the sizes, the resource files and every source file, so an edited source or another feeder
+never gets a stale FMU.
+
+Why compiled, not sized at instantiation: FMI 2.0 fixes the variables in modelDescription.xml,
+and an importer (fmpy, libcosim, an SSP tool) must see every node's ``Vmag[n]`` and every
+switch's ``sw[s]``; a build takes about a second and is cached.
+
+Examples
+--------
+>>> from orchestrator.cosim import fmubuild
+>>> sorted(fmubuild.default_dims("Network"))
+['N_AREA', 'N_DG', 'N_NODE', 'N_PV', 'N_SW']
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+
+import tomllib
+
+__all__ = ["BuildError", "source_dir", "cache_dir", "default_dims", "build_variant"]
+
+#: compiler flags of the FMU build (fmus/CMakeLists.txt uses the same)
+CFLAGS = (
+    "-O2", "-std=c99", "-fPIC", "-shared", "-fvisibility=hidden",
+    "-Wall", "-Wextra", "-Wpedantic", "-Werror",
+)  # fmt: skip
+
+
+class BuildError(RuntimeError):
+    """Code generation or compilation of an FMU variant failed (the message has the output)."""
+
+
+def source_dir() -> Path:
+    """The FMU sources: installed beside the built FMUs, or ``fmus/`` of a source checkout."""
+    here = Path(__file__).resolve().parents[1]
+    for p in (here / "_built" / "src", here.parent / "fmus"):
+        if (p / "codegen.py").is_file():
+            return p
+    raise BuildError(f"no FMU sources under {here / '_built' / 'src'} or {here.parent / 'fmus'}")
+
+
+def cache_dir() -> Path:
+    """Where built variants are kept: ``$MGCOSIM_CACHE_DIR/fmus`` or the user cache folder."""
+    env = os.environ.get("MGCOSIM_CACHE_DIR")
+    if env:
+        return Path(env) / "fmus"
+    from platformdirs import user_cache_dir
+
+    return Path(user_cache_dir("mgcosim")) / "fmus"
+
+
+def default_dims(kind: str) -> dict[str, int]:
+    """The structural sizes of the shipped FMU of ``kind`` (``[dims]`` of its model.toml)."""
+    path = source_dir() / kind / "model.toml"
+    if not path.is_file():
+        raise BuildError(f"{path} does not exist: unknown FMU kind {kind!r}")
+    return dict(tomllib.loads(path.read_text()).get("dims", {}))
+
+
+def _platform() -> str:
+    m = platform.machine().lower()
+    if m in ("x86_64", "amd64"):
+        return "linux64"
+    if m in ("aarch64", "arm64"):
+        return "aarch64-linux"
+    return f"{m}-linux"
+
+
+def _sources(kind: str) -> list[Path]:
+    src = source_dir()
+    common = src / "common"
+    files = [src / "codegen.py", src / kind / "model.toml"]
+    files += sorted((src / kind).glob("*.[ch]"))
+    files += sorted(common.glob("*.[ch]")) + sorted((common / "fmi2").glob("*.h"))
+    return files
+
+
+def _key(kind: str, dims: Mapping[str, int], resources: Mapping[str, bytes]) -> str:
+    h = hashlib.sha256()
+    h.update(f"{kind}\n{sorted(dims.items())}\n{_platform()}\n".encode())
+    for name in sorted(resources):
+        h.update(f"resource {name}\n".encode() + resources[name] + b"\n")
+    for f in _sources(kind):
+        h.update(f"{f.relative_to(source_dir())}\n".encode() + f.read_bytes() + b"\n")
+    return h.hexdigest()
+
+
+def _run(cmd: list[str], what: str) -> None:
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise BuildError(f"{what} failed ({' '.join(cmd[:3])} ...):\n{res.stdout}{res.stderr}")
+
+
+def build_variant(
+    kind: str,
+    dims: Mapping[str, int],
+    resources: Mapping[str, bytes] | None = None,
+) -> Path:
+    """The FMU of ``kind`` with the structural sizes ``dims``, built once and cached.
+
+    Parameters
+    ----------
+    kind : str
+        An FMU kind with a folder under :func:`source_dir` (``Network``, ``Supervisor``, ...).
+    dims : mapping of str to int
+        Sizes that differ from :func:`default_dims` (the others keep their values); each >= 1.
+    resources : mapping of str to bytes, optional
+        Files for the FMU's ``resources/`` folder (they replace the kind's own).
+
+    Returns
+    -------
+    Path
+        The cached ``.fmu``.
+
+    Raises
+    ------
+    BuildError
+        For an unknown size name, a size below 1, or a failed code generation or compilation.
+    """
+    base = default_dims(kind)
+    for name, value in dims.items():
+        if name not in base:
+            raise BuildError(f"{kind}: unknown size {name!r} (known: {', '.join(sorted(base))})")
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise BuildError(f"{kind}: size {name} = {value!r} must be an integer >= 1")
+    full = {**base, **dims}
+    src = source_dir()
+    res = dict(resources) if resources is not None else {
+        p.name: p.read_bytes() for p in sorted((src / kind / "resources").glob("*"))
+    }  # fmt: skip
+    key = _key(kind, full, res)
+    out = cache_dir() / f"{kind}-{key[:20]}" / f"{kind}.fmu"
+    if out.is_file():
+        return out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
+        tmp = Path(tmp)
+        gen, stage = tmp / "gen", tmp / "stage"
+        dim_args = [a for k, v in sorted(full.items()) for a in ("--dim", f"{k}={v}")]
+        _run([sys.executable, str(src / "codegen.py"), str(src / kind / "model.toml"), str(gen),
+              *dim_args], f"code generation of {kind}")  # fmt: skip
+        c_files = sorted((src / kind).glob("*.c")) + [src / "common" / "runtime.c"]
+        binary = stage / "binaries" / _platform() / f"{kind}.so"
+        binary.parent.mkdir(parents=True)
+        inc = [f"-I{d}" for d in (gen, src / kind, src / "common", src / "common" / "fmi2")]
+        cc = os.environ.get("CC", "cc")
+        _run([cc, *CFLAGS, *inc, *map(str, c_files), "-o", str(binary), "-lm"],
+             f"compilation of {kind}")  # fmt: skip
+        (stage / "sources").mkdir()
+        for f in _sources(kind)[2:] + [gen / "model_vars.h"]:
+            shutil.copy(f, stage / "sources" / f.name)
+        (stage / "documentation").mkdir()
+        shutil.copy(gen / f"{kind}.md", stage / "documentation" / f"{kind}.md")
+        shutil.copy(gen / "modelDescription.xml", stage / "modelDescription.xml")
+        if res:
+            (stage / "resources").mkdir()
+            for name, data in res.items():
+                (stage / "resources" / name).write_bytes(data)
+        part = tmp / f"{kind}.fmu"
+        with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zf:
+            for f in sorted(stage.rglob("*")):
+                zf.write(f, f.relative_to(stage).as_posix())
+        os.replace(part, out)  # atomic: concurrent builders of one key never see half a file
+    return out
