@@ -147,9 +147,12 @@ def norm_rows(p: ag.AggregateParams, reading: str, delays=DELAYS) -> list[dict]:
     list of dict
         One row for G_conv and one per delay for G_prop, with ``H2``, ``Hinf`` (true norms),
         ``band_mean``, ``band_peak`` (mean and peak of |G(jw)| over :data:`BAND`) and the
-        paper's ``paper_H2``, ``paper_Hinf``; a last row ``dT_d_max``.
+        paper's ``paper_H2``, ``paper_Hinf``; a last row ``dT_d_max`` (``paper_delay_s``).
+        The paper's values belong to the ``"paper"`` reading only: for any other reading
+        they are None (the paper has no counterpart).
     """
     rows = []
+    ours = reading == "paper"
     for r in ag.table_i(p, delays):
         d = r["delay_s"]
         if d is None:
@@ -157,13 +160,16 @@ def norm_rows(p: ag.AggregateParams, reading: str, delays=DELAYS) -> list[dict]:
         else:
             resp = lambda w, d=d: ag.g_prop_freq(p, w, d)  # noqa: E731
         mean, peak = _band(resp)
-        rows.append(dict(r, reading=reading, band_mean=mean, band_peak=peak))
+        row = dict(r, reading=reading, band_mean=mean, band_peak=peak)
+        if not ours:
+            row["paper_H2"] = row["paper_Hinf"] = None
+        rows.append(row)
     rows.append(
         {
             "reading": reading,
             "system": "dT_d_max",
             "delay_s": ag.delay_max(p),
-            "paper_delay_s": ag.PAPER_TABLE_I["dT_d_max"],
+            "paper_delay_s": ag.PAPER_TABLE_I["dT_d_max"] if ours else None,
         }
     )
     return rows
@@ -431,12 +437,12 @@ def _figures(out: Path, readings: dict) -> list[Path]:
 # output
 
 
-def _fmt(x, spec=".3g"):
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "-"
+def _fmt(x, spec=".3g", missing="-"):
+    if x is None or (isinstance(x, float | np.floating) and math.isnan(x)):
+        return missing
     if isinstance(x, str):
         return x
-    return format(x, spec)
+    return format(float(x) if isinstance(x, np.floating) else x, spec)
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
@@ -457,7 +463,8 @@ def _md_table(header: list[str], rows: list[list]) -> str:
 
 
 def table_i_markdown(rows: list[dict]) -> str:
-    """Table I analog (both readings) as Markdown."""
+    """Table I analog (both readings) as Markdown; a reading without a paper counterpart
+    (``paper_*`` None, see :func:`norm_rows`) has its paper cells empty."""
     out = []
     for reading in dict.fromkeys(r["reading"] for r in rows):
         rs = [r for r in rows if r["reading"] == reading and r["system"] != "dT_d_max"]
@@ -469,13 +476,21 @@ def table_i_markdown(rows: list[dict]) -> str:
                 _fmt(r["Hinf"]),
                 _fmt(r["band_mean"]),
                 _fmt(r["band_peak"]),
-                _fmt(r["paper_H2"]),
-                _fmt(r["paper_Hinf"]),
+                _fmt(r.get("paper_H2"), missing=""),
+                _fmt(r.get("paper_Hinf"), missing=""),
             ]
             for r in rs
         ]
         body.append(
-            ["dT_d,max [s]", "", _fmt(dmax["delay_s"], ".3f"), "", "", "", _fmt(0.504, ".3f")]
+            [
+                "dT_d,max [s]",
+                "",
+                _fmt(dmax["delay_s"], ".3f"),
+                "",
+                "",
+                "",
+                _fmt(dmax.get("paper_delay_s"), ".3f", missing=""),
+            ]
         )
         out.append(f"**{reading} reading**\n")
         out.append(
@@ -524,21 +539,34 @@ def table_i_notes(rows: list[dict]) -> list[str]:
             f"({r['band_mean'] / pp['H2']:.2g} x); true Hinf {r['Hinf']:.3g} (peak {where}) "
             f"against {pp['Hinf']:.2g}, band peak {r['band_peak']:.2g}."
         )
+    p_last = paper[max(DELAYS)]["Hinf"]
     notes.append(
         f"dT_d,max: ours {dmax['delay_s']:.3f} s against {paper['dT_d_max']:.3f} s; our "
-        f"||G_conv||_inf is {conv['Hinf'] / paper['G_conv']['Hinf']:.2f} x the paper's, so "
-        "G_prop may grow with the delay for longer before it reaches it (the paper's own "
-        "table has ||G_prop(0.5 s)||_inf = ||G_conv||_inf = 0.059, consistent with 0.504 s)."
+        f"||G_conv||_inf is {conv['Hinf'] / paper['G_conv']['Hinf']:.2f} x the paper's (the "
+        f"paper's own table has ||G_prop({max(DELAYS):g} s)||_inf = {p_last:.2g} against "
+        f"||G_conv||_inf = {paper['G_conv']['Hinf']:.2g}"
+        + (
+            f", consistent with {paper['dT_d_max']:.3f} s)."
+            if math.isclose(p_last, paper["G_conv"]["Hinf"])
+            else ")."
+        )
     )
-    mg = by[("microgrid", "G_conv", None)]
-    mgd = next(r for r in rows if r["reading"] == "microgrid" and r["system"] == "dT_d_max")
-    notes.append(
-        "Microgrid reading (no paper counterpart): the SGs' ratings sum to less than S_base "
-        "and the IGs' too, so M, D and the droop and IRE gains on S_base are smaller than in "
-        f"the paper reading: ||G_conv||_inf is {mg['Hinf']:.3g} "
-        f"({mg['Hinf'] / conv['Hinf']:.2f} x), every norm is larger, and dT_d,max is "
-        f"{mgd['delay_s']:.3f} s."
-    )
+    mg_rows = [r for r in rows if r["reading"] == "microgrid"]
+    if mg_rows:
+        mg = by[("microgrid", "G_conv", None)]
+        mgd = next(r for r in mg_rows if r["system"] == "dT_d_max")
+        pairs = [
+            (r, by[("paper", r["system"], r.get("delay_s"))])
+            for r in mg_rows
+            if r["system"] != "dT_d_max"
+        ]
+        larger = sum(a[k] > b[k] for a, b in pairs for k in ("H2", "Hinf"))
+        notes.append(
+            "Microgrid reading (no paper counterpart): the test microgrid's own totals on "
+            f"S_base; ||G_conv||_inf is {mg['Hinf']:.3g} ({mg['Hinf'] / conv['Hinf']:.2f} x "
+            f"the paper reading's), {larger} of its {2 * len(pairs)} norms are larger than "
+            f"the paper reading's, and dT_d,max is {mgd['delay_s']:.3f} s."
+        )
     return notes
 
 

@@ -131,6 +131,31 @@ def test_table_i_rows(p_paper):
     assert peaks == sorted(peaks)
 
 
+def _cells(md: str, reading: str, first: str) -> list[str]:
+    """The cells of the row starting with ``first`` in the table of one reading."""
+    part = md.split(f"**{reading} reading**")[1].split("**")[0]
+    line = next(x for x in part.splitlines() if x.startswith(f"| {first}"))
+    return [c.strip() for c in line.strip().strip("|").split("|")]
+
+
+def test_table_i_microgrid_reading_has_no_paper_column(p_paper, model):
+    """The microgrid reading has no counterpart in the paper: its paper cells are empty, the
+    paper reading's carry Table I (dT_d,max = 0.504 s, ||G_conv|| = 0.054 / 0.059)."""
+    rows = report.norm_rows(p_paper, "paper") + report.norm_rows(
+        report.microgrid_params(model), "microgrid"
+    )
+    mg = [r for r in rows if r["reading"] == "microgrid"]
+    assert all(r.get("paper_H2") is None and r.get("paper_Hinf") is None for r in mg[:-1])
+    assert mg[-1].get("paper_delay_s") is None
+    md = report.table_i_markdown(rows)
+    assert _cells(md, "microgrid", "dT_d,max")[-1] == ""
+    assert _cells(md, "microgrid", "G_conv")[-2:] == ["", ""]
+    assert _cells(md, "paper", "dT_d,max")[-1] == "0.504"
+    assert _cells(md, "paper", "G_conv")[-2:] == ["0.054", "0.059"]
+    for note in report.table_i_notes(rows):
+        assert "np." not in note
+
+
 # ---------------------------------------------------------------------------------------
 # the FFC in the co-simulation
 
