@@ -1,4 +1,4 @@
-"""Figures of a run: COI frequency, node voltages and DG powers (PNG, matplotlib Agg)."""
+"""Figures of runs and studies (PNG, matplotlib Agg): one run, cases side by side, Fig. 12."""
 
 from __future__ import annotations
 
@@ -8,9 +8,10 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-__all__ = ["plot_run", "plot_cases"]
+__all__ = ["plot_run", "plot_cases", "plot_fig12"]
 
 
 def _cols(data: pd.DataFrame, suffix: str) -> list[str]:
@@ -90,3 +91,60 @@ def plot_cases(
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
     return _save(fig, ax, title, path)
+
+
+def plot_fig12(ratios: pd.DataFrame, e_values, d_values, path: str | Path) -> list[dict]:
+    """Fig. 12 analog: ratios of case 1 to cases 2, 3 and 4 over the (e, dT_d) grid.
+
+    One row of panels per reference case, one column per metric (df_pk, df_rms); a failed
+    run (NaN) is left blank; the red contour marks ratio 1 where the grid has values on
+    both sides of it.
+
+    Parameters
+    ----------
+    ratios : DataFrame
+        ``e``, ``dT_d`` and the columns ``"df_pk / case 2"``, ... ``"df_rms / case 4"``.
+    e_values, d_values : sequence of float
+        The grid (rows: e, columns: dT_d).
+    path : path-like
+        The PNG to write.
+
+    Returns
+    -------
+    list of dict
+        Per panel: ``ratio`` (the column) and ``contour`` (whether the ratio-1 contour is
+        drawn).
+    """
+    keys = [f"{k} / case {c}" for c in (2, 3, 4) for k in ("df_pk", "df_rms")]
+    fig, axes = plt.subplots(3, 2, figsize=(11, 12), squeeze=False)
+    panels = []
+    extent = [min(d_values), max(d_values), min(e_values), max(e_values)]
+    for a, key in zip(axes.ravel(), keys, strict=True):
+        grid = ratios.pivot_table(index="e", columns="dT_d", values=key, dropna=False)
+        z = grid.reindex(index=list(e_values), columns=list(d_values)).to_numpy(dtype=float)
+        im = a.imshow(
+            np.ma.masked_invalid(z), origin="lower", aspect="auto", cmap="viridis", extent=extent
+        )
+        finite = z[np.isfinite(z)]
+        contour = bool(min(z.shape) >= 2 and finite.size and finite.min() < 1.0 < finite.max())
+        if contour:
+            a.contour(
+                np.asarray(d_values, dtype=float),
+                np.asarray(e_values, dtype=float),
+                np.ma.masked_invalid(z),
+                levels=[1.0],
+                colors="r",
+            )
+        metric, case = key.split(" / ")
+        a.set_xlabel("FFC delay dT_d [s]")
+        a.set_ylabel("model error e on T_1g and T_Ei")
+        a.set_title(
+            f"{metric} of case 1 / {case}"
+            + (" (red: ratio 1)" if contour else " (ratio 1 not inside the grid)")
+        )
+        fig.colorbar(im, ax=a)
+        panels.append({"ratio": key, "contour": contour})
+    fig.tight_layout()
+    fig.savefig(Path(path), dpi=110)
+    plt.close(fig)
+    return panels
