@@ -31,6 +31,7 @@ Sweep file (TOML)
     # sweep.toml: Fig. 12, the FFC's sensitivity to e and dT_d
     scenario = "../scenarios/single_event.toml"  # the base; relative to this file
     # (or an inline table: [scenario] name = "x" ... with the scenario format)
+    run_timeout = 300     # optional: wall seconds per run (default 60 + 20 x stop_time)
 
     [set]                 # optional: changes applied to every run (not part of the run id)
     case = 1
@@ -60,18 +61,59 @@ Output
     OUT/runs/<id>/results.parquet           the recorded signals (partial if the run failed)
     OUT/runs/<id>/metrics.json              status ("ok" or "failed"), the metrics of
                                             orchestrator.microgrid.metrics.compute, the
-                                            run's fields,
-                                            wall and CPU time, attempt number; written LAST
+                                            run's fields, wall and CPU time, attempt
+                                            number, host, pid and worker, resident memory
+                                            after the run (rss_mb); written LAST
     OUT/runs/<id>/error.json                only for a failed run: what failed
-    OUT/runs/<id>/attempts.log              one line per start of the run
+    OUT/runs/<id>/attempts.log              one line per start of the run (host, pid,
+                                            worker)
 
 ``<id>`` is a short hash of the run's field values (as the scenario reads them, so
 ``e = 0`` and ``ffc__error = 0.0`` are the same run); ``name`` is readable
 (``"e=-0.4,dT_d=0.1"``).  ``metrics.json`` is written atomically after everything else: a
-run killed half-way has none and is simply redone when the sweep is started again, and a
-run that has one is never run again (``retry_failed=True`` reruns the failed ones).
+run killed half-way has none and is simply redone when the sweep is started again, and an
+ok run is never run again.  A failed run is run again on a restart if it failed for the
+environment (a timeout or a lost worker) and is final if it failed for itself (its own
+error); ``--retry-failed`` reruns every failed run, ``--no-retry-failed`` none.
 ``metrics.json`` also holds a fingerprint of the whole scenario of the run: restarting into
 an OUT whose runs were made from another base scenario is refused.
+
+Timeouts and lost workers
+-------------------------
+A run may take ``run_timeout`` wall seconds from its start in its worker (``--run-timeout``,
+else the sweep file's ``run_timeout``, else 60 s + 20 x the run's ``stop_time``); past it,
+the process running it is ended (SIGKILL; no partial results), the run is recorded failed
+with the error ``"timeout after N s"`` and the worker takes the next run in a new process.
+A run whose worker process dies (a segfault, the out-of-memory killer, a Dask worker that
+is lost) is started again once, on another worker when there is one; if that one dies too
+it is recorded failed (``WorkerDied``) with both causes.  The sweep goes on either way, and
+its last line says how many runs lost their worker and how many timed out.
+
+Workers
+-------
+Each run executes in a worker process of its own kind (:class:`_Worker`): a
+``python -c`` child started by the sweep process (local pool) or by the Dask worker (one
+per Dask worker thread), fed one run at a time over a socket pair, kept from run to run
+(its in-process caches too), with one BLAS/OpenMP thread and gone when its parent dies
+(``PR_SET_PDEATHSIG`` and a watch of its parent pid).  The standard pools were checked for
+this (Python 3.11, distributed 2026.11):
+
+* ``concurrent.futures.ProcessPoolExecutor``: a worker that dies breaks the whole pool
+  (every run in flight fails with ``BrokenProcessPool``, without saying which run killed
+  it); a running task cannot be stopped (``Future.cancel`` only cancels pending ones);
+  there is no parent watch (a worker busy with a run outlives a sweep killed with
+  SIGKILL and finishes the run behind the restarted sweep's back).
+* ``distributed.LocalCluster``: does detect a dead worker (the nanny restarts it and the
+  scheduler reschedules its runs, up to ``distributed.scheduler.allowed-failures``), has a
+  parent watch (a pipe from the parent) and one BLAS thread
+  (``distributed.nanny.pre-spawn-environ``); but a task is a thread of a worker and
+  cannot be stopped: a per-run timeout needs the run in a process of its own anyway (or
+  a restart of the whole worker, ending its other tasks too).  With that process the
+  cluster would only add a scheduler, a nanny and a worker process per lane.
+
+So the local pool is ``workers`` worker processes fed by the sweep process itself, and
+on Dask each run goes through :func:`dask_run` into a worker process of its Dask worker.
+(Dask's memory monitor does not see that process's memory; the record's ``rss_mb`` does.)
 
 Examples
 --------
@@ -96,6 +138,7 @@ Running it (each run a co-simulation, so not run here)::
 from __future__ import annotations
 
 import argparse
+import collections
 import contextlib
 import dataclasses
 import hashlib
@@ -104,7 +147,11 @@ import itertools
 import json
 import math
 import os
+import queue
+import re
+import signal
 import socket
+import subprocess
 import sys
 import threading
 import time
@@ -128,7 +175,10 @@ __all__ = [
     "SweepSpec",
     "load_spec",
     "run_one",
+    "dask_run",
+    "default_run_timeout",
     "run_sweep",
+    "summary_line",
     "read_summary",
     "add_arguments",
     "main",
@@ -154,6 +204,14 @@ DEFAULT_RUNNER = "orchestrator.analysis.ffc:simulate"
 #: seconds allowed for connecting to a Dask scheduler
 DEFAULT_CONNECT_TIMEOUT = 10.0
 
+#: the default per-run timeout: this many wall seconds (set-up) ...
+TIMEOUT_BASE = 60.0
+#: ... plus this many wall seconds per simulated second of the run
+TIMEOUT_PER_SIM_SECOND = 20.0
+
+#: error types of failures of the environment, not of the run (retried on resume by default)
+TRANSIENT_ERRORS = ("RunTimeout", "WorkerDied")
+
 _NESTED = ("communication", "disturbance", "ffc")
 
 #: the ``--help`` text of ``mgcosim sweep``: the module docstring up to its examples
@@ -162,6 +220,29 @@ DESCRIPTION = __doc__.split("\nExamples\n")[0]
 
 class SweepError(ValueError):
     """A sweep that cannot run: a bad spec, an unreachable scheduler, a foreign output folder."""
+
+
+def default_run_timeout(scn: Scenario) -> float:
+    """The wall-time limit of a run when none is given: 60 s + 20 x its ``stop_time``.
+
+    Examples
+    --------
+    >>> default_run_timeout(Scenario(stop_time=20.0))
+    460.0
+    """
+    return TIMEOUT_BASE + TIMEOUT_PER_SIM_SECOND * float(scn.stop_time)
+
+
+def _check_timeout(value: Any, where: str = "run_timeout") -> float | None:
+    """``value`` as a timeout in seconds (None: the default); SweepError if it is not one."""
+    if value is None:
+        return None
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if not ok or not value > 0:  # refuses NaN too
+        raise SweepError(
+            f"{where} = {value!r} must be a positive number of seconds (inf: no limit)"
+        )
+    return float(value)
 
 
 # ----------------------------------------------------------------------------- the spec
@@ -291,6 +372,9 @@ class SweepSpec:
         ``[{field: value, ...}, ...]``: one run each.  Exactly one of ``grid`` and ``runs``.
     fixed : dict, optional
         Changes applied to every run (``{"stop_time": 6.5}``); not part of the run ids.
+    run_timeout : float, optional
+        Wall seconds a run may take before its process is ended (default
+        :func:`default_run_timeout` of each run); not part of the run ids.
     source : Path, optional
         The sweep file it was read from (for messages).
 
@@ -310,6 +394,7 @@ class SweepSpec:
     grid: dict[str, Sequence[Any]] | None = None
     runs: list[dict[str, Any]] | None = None
     fixed: dict[str, Any] = field(default_factory=dict)
+    run_timeout: float | None = None
     source: Path | None = None
 
     def _where(self) -> str:
@@ -383,6 +468,7 @@ class SweepSpec:
             An empty grid or list, both or neither of grid and runs, two runs that are the
             same.
         """
+        _check_timeout(self.run_timeout, f"{self._where()}: run_timeout")
         combos = self._combinations()
         base = self.base_scenario()
         base_plain = _plain(base)
@@ -427,11 +513,11 @@ class SweepSpec:
         ----------
         data : dict
             Keys ``scenario`` (path, relative to ``base_dir``, or a scenario table), ``set``,
-            and ``grid`` or ``run``/``runs``.
+            ``run_timeout``, and ``grid`` or ``run``/``runs``.
         base_dir : path
             Folder the scenario path is relative to.
         """
-        known = ("scenario", "set", "grid", "run", "runs")
+        known = ("scenario", "set", "grid", "run", "runs", "run_timeout")
         for key in data:
             if key not in known:
                 raise SweepError(f"sweep: unknown key {key!r} (known: {', '.join(known)})")
@@ -450,7 +536,14 @@ class SweepSpec:
         if "run" in data and "runs" in data:
             raise SweepError("sweep: give [[run]] tables or runs = [...], not both")
         runs = data.get("run", data.get("runs"))
-        return cls(base, grid=data.get("grid"), runs=runs, fixed=dict(data.get("set", {})))
+        timeout = _check_timeout(data.get("run_timeout"), "sweep: run_timeout")
+        return cls(
+            base,
+            grid=data.get("grid"),
+            runs=runs,
+            fixed=dict(data.get("set", {})),
+            run_timeout=timeout,
+        )
 
 
 def load_spec(path: str | Path) -> SweepSpec:
@@ -510,11 +603,32 @@ def _write_json_atomic(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
-def _attempts(run_dir: Path) -> int:
+def _attempt_lines(run_dir: Path) -> list[str]:
+    """The lines of ``attempts.log``: one per start of the run."""
     try:
-        return len((run_dir / "attempts.log").read_text().splitlines())
+        return (Path(run_dir) / "attempts.log").read_text().splitlines()
     except FileNotFoundError:
-        return 0
+        return []
+
+
+def _attempts(run_dir: Path) -> int:
+    return len(_attempt_lines(run_dir))
+
+
+def _rss_mb() -> float | None:
+    """This process's resident memory now [MB] (Linux), else its peak, else None."""
+    try:
+        pages = int(Path("/proc/self/statm").read_text().split()[1])
+        return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        import resource
+
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        return peak / (2**20 if sys.platform == "darwin" else 2**10)
+    except (ImportError, OSError):
+        return None
 
 
 def _resolve(runner: str):
@@ -534,12 +648,14 @@ def run_one(task: dict) -> dict:
     task : dict
         ``id``, ``name``, ``fields``, ``scenario`` (a Scenario), ``fingerprint``,
         ``run_dir``, and optionally ``runner`` (``"module:function"``, default
-        ``orchestrator.analysis.ffc:simulate``).
+        ``orchestrator.analysis.ffc:simulate``) and ``worker`` (a label for the logs).
 
     Returns
     -------
     dict
-        What ``metrics.json`` holds (never the results).
+        What ``metrics.json`` holds (never the results); besides the run's status, metrics
+        and times: ``host``, ``pid`` and ``worker`` that ran it, ``rss_mb`` (the process's
+        resident memory after the run) and ``end_time`` (seconds since the epoch).
     """
     from orchestrator.microgrid import metrics as _metrics
 
@@ -551,7 +667,10 @@ def run_one(task: dict) -> dict:
             (run_dir / stale).unlink()
     host, pid = socket.gethostname(), os.getpid()
     with open(run_dir / "attempts.log", "a") as f:
-        f.write(f"{time.strftime('%Y-%m-%dT%H:%M:%S')} start host={host} pid={pid}\n")
+        line = f"{time.strftime('%Y-%m-%dT%H:%M:%S')} start host={host} pid={pid}"
+        if task.get("worker"):
+            line += f" worker={task['worker']}"
+        f.write(line + "\n")
     attempt = _attempts(run_dir)
     scn: Scenario = task["scenario"]
     record = _failed_record(task, None, attempt, host, pid)
@@ -578,7 +697,9 @@ def run_one(task: dict) -> dict:
         _write_json_atomic(run_dir / "error.json", _finite(record["error"]))
     record["wall_time"] = time.perf_counter() - t0
     record["cpu_time"] = time.process_time() - cpu0
+    record["rss_mb"] = _rss_mb()
     record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
+    record["end_time"] = time.time()
     _write_json_atomic(run_dir / "metrics.json", record)
     record["error"] = _short_error(record["error"])
     return record
@@ -599,21 +720,39 @@ def _read_record(path: Path) -> dict | None:
 
 
 # ----------------------------------------------------------------------------- executors
-def _watch_parent(ppid: int) -> None:
-    """Worker initializer: end this worker when the sweep process that started it dies.
+#: environment variables that give each worker one BLAS/OpenMP thread (unless already set)
+_ONE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
-    A sweep killed with SIGKILL must not leave workers finishing runs behind it (a restarted
-    sweep would then do those runs a second time, concurrently).  Also one BLAS/OpenMP
-    thread per worker unless the environment says otherwise (the workers are the
-    parallelism; numpy is not imported yet here).
+#: starts of a run within one sweep whose worker died before it is recorded failed
+MAX_STARTS = 2
+
+#: seconds a new worker process may take to start its first run (imports included)
+WORKER_START_TIMEOUT = 120.0
+
+#: what starts a worker process: reads the parent's sys.path, then serves runs
+_BOOT = (
+    "import sys\n"
+    "from multiprocessing.connection import Connection\n"
+    "conn = Connection(int(sys.argv[1]))\n"
+    "init = conn.recv()\n"
+    "sys.path[:] = init['path']\n"
+    "from orchestrator.studies.sweep import _worker_main\n"
+    "_worker_main(conn, init)\n"
+)
+
+
+def _watch_parent(ppid: int) -> None:
+    """In a worker process: end it when the process that started it dies.
+
+    A sweep killed with SIGKILL (or a Dask worker that dies) must not leave runs finishing
+    behind it (a restarted sweep would then do those runs a second time, concurrently).
+    Linux: ``PR_SET_PDEATHSIG``; everywhere: a thread that watches the parent pid.
     """
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
     if sys.platform.startswith("linux"):
         with contextlib.suppress(Exception):
             import ctypes
 
-            ctypes.CDLL(None).prctl(1, 9)  # PR_SET_PDEATHSIG = SIGKILL
+            ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     if os.getppid() != ppid:
         os._exit(1)
 
@@ -626,88 +765,354 @@ def _watch_parent(ppid: int) -> None:
     threading.Thread(target=watch, daemon=True, name="mgcosim-parent-watch").start()
 
 
-class _LocalPool:
-    """A spawn-context process pool that survives a worker that dies (segfault in an FMU).
+def _worker_main(conn, init: dict) -> None:
+    """The loop of a worker process: receive a run, say it started, run it, send its record."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the sweep's to handle
+    _watch_parent(init["ppid"])
+    while True:
+        try:
+            _, task = conn.recv()
+        except (EOFError, OSError):  # the sweep closed the connection: done
+            os._exit(0)
+        with contextlib.suppress(Exception):  # importing the runner is start-up, not the run
+            _resolve(task.get("runner") or DEFAULT_RUNNER)  # (run_one records a failure)
+        conn.send(("start", os.getpid()))
+        conn.send(("done", run_one(task)))
 
-    When the pool breaks, the runs that had started are suspects: each is rerun alone in a
-    one-worker pool, and one that kills its worker there is recorded as failed; the runs
-    that had not started are resubmitted.
+
+_spawner: tuple[threading.Thread, queue.Queue] | None = None
+_spawner_lock = threading.Lock()
+
+
+def _spawner_loop(requests: queue.Queue) -> None:
+    while True:
+        args, kwargs, box = requests.get()
+        try:
+            box.put((True, subprocess.Popen(args, **kwargs)))
+        except BaseException as exc:  # handed to the caller
+            box.put((False, exc))
+
+
+def _spawn(args: list[str], **kwargs) -> subprocess.Popen:
+    """``subprocess.Popen`` from one thread that lives as long as this process.
+
+    ``PR_SET_PDEATHSIG`` fires when the *thread* that started a child ends; a Dask worker
+    runs tasks in pool threads that may end before the process does.
+    """
+    global _spawner
+    with _spawner_lock:
+        if _spawner is None or not _spawner[0].is_alive():
+            requests: queue.Queue = queue.Queue()
+            t = threading.Thread(
+                target=_spawner_loop, args=(requests,), daemon=True, name="mgcosim-spawner"
+            )
+            t.start()
+            _spawner = (t, requests)
+        requests = _spawner[1]
+    box: queue.Queue = queue.Queue(maxsize=1)
+    requests.put((args, kwargs, box))
+    ok, value = box.get()
+    if not ok:
+        raise value
+    return value
+
+
+class _Worker:
+    """One worker process that runs one run at a time and can be ended at any moment.
+
+    The process is ``python -c _BOOT`` with a socket pair to this one (the runs' own
+    output goes to the inherited stdout/stderr); it is started on the first run and again
+    after it was ended or died.  Messages: ``("run", task)`` in; ``("start", pid)`` when the
+    run starts, ``("done", record)`` when it is stored.
+    """
+
+    def __init__(self, label: str):
+        self.label = label
+        self.proc: subprocess.Popen | None = None
+        self.conn = None
+        self.task: dict | None = None
+        self.sent = 0.0
+        self.started: float | None = None
+        self.pid: int | None = None
+
+    def _start(self) -> None:
+        from multiprocessing.connection import Connection
+
+        ours, theirs = socket.socketpair()
+        env = dict(os.environ)
+        for var in _ONE_THREAD:
+            env.setdefault(var, "1")
+        try:
+            self.proc = _spawn(
+                [sys.executable, "-c", _BOOT, str(theirs.fileno())],
+                pass_fds=(theirs.fileno(),),
+                env=env,
+            )
+        finally:
+            theirs.close()
+        self.conn = Connection(ours.detach())
+        self.pid = self.proc.pid
+        self.conn.send({"path": [p or os.getcwd() for p in sys.path], "ppid": os.getpid()})
+
+    def send(self, task: dict) -> None:
+        """Start ``task`` (a new process if there is none)."""
+        for again in (False, True):
+            if self.proc is None:
+                self._start()
+            try:
+                self.conn.send(("run", task))
+                break
+            except OSError:  # it died while idle: a new one
+                self.kill()
+                if again:
+                    raise
+        self.task, self.sent, self.started = task, time.monotonic(), None
+
+    def deadline(self, timeout: float) -> float:
+        """When the current run is over time (or the process failed to start it)."""
+        if self.started is None:
+            return self.sent + WORKER_START_TIMEOUT
+        return self.started + timeout
+
+    def receive(self) -> tuple[str, Any]:
+        """The next message: ``("start", pid)``, ``("done", record)`` or ``("died", cause)``."""
+        try:
+            kind, payload = self.conn.recv()
+        except (EOFError, OSError):
+            return "died", self._death()
+        if kind == "start":
+            self.started, self.pid = time.monotonic(), payload
+        return kind, payload
+
+    def _death(self) -> str:
+        try:
+            code = self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:  # closed its end but lives on: end it
+            self.kill()
+            return "it stopped answering"
+        self._discard()
+        if code < 0:
+            with contextlib.suppress(ValueError):
+                return f"killed by signal {signal.Signals(-code).name}"
+        return f"exit status {code}"
+
+    def _discard(self) -> None:
+        with contextlib.suppress(Exception):
+            self.conn.close()
+        self.proc = self.conn = None
+
+    def kill(self) -> None:
+        """End the process now (SIGKILL); a new one starts with the next run."""
+        if self.proc is not None:
+            with contextlib.suppress(ProcessLookupError):
+                self.proc.kill()
+            self.proc.wait()
+            self._discard()
+
+    def close(self) -> None:
+        """Let an idle process exit (it reads end-of-file), or end it."""
+        if self.proc is None:
+            return
+        if self.task is not None:
+            self.kill()
+            return
+        proc = self.proc
+        self._discard()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+    def run(self, task: dict, timeout: float) -> tuple[str, Any]:
+        """Run ``task`` to the end (blocking): ``("done", record)``, ``("timeout", elapsed)``
+        (the process was ended) or ``("died", cause)``."""
+        from multiprocessing.connection import wait
+
+        self.send(task)
+        try:
+            while True:
+                left = self.deadline(timeout) - time.monotonic()
+                if left <= 0 or not wait([self.conn], timeout=left):
+                    return self._over_time(timeout)
+                kind, payload = self.receive()
+                if kind != "start":
+                    return kind, payload
+        finally:
+            self.task = None
+
+    def _over_time(self, timeout: float) -> tuple[str, Any]:
+        started = self.started
+        self.kill()
+        if started is None:
+            return "died", f"it did not start the run within {WORKER_START_TIMEOUT:g} s"
+        return "timeout", time.monotonic() - started
+
+
+def _lost_message(causes: list[str]) -> str:
+    times = "once" if len(causes) == 1 else "twice" if len(causes) == 2 else f"{len(causes)} times"
+    return f"the worker process died running it, {times} ({'; '.join(causes)})"
+
+
+def _finished_before(task: dict) -> dict | None:
+    """The record of ``task`` if an attempt of this sweep stored it (its worker died after)."""
+    done = _read_record(Path(task["run_dir"]) / "metrics.json")
+    if (
+        done is not None
+        and done.get("status") in FINAL_STATUSES
+        and (done.get("attempt") or 0) > task["started"]
+    ):
+        return done
+    return None
+
+
+class _LocalPool:
+    """``workers`` worker processes (:class:`_Worker`) fed by the sweep process.
+
+    A run past its timeout has its process ended and is recorded failed; a run whose
+    process dies is retried once (on another worker if there is one), then recorded
+    failed with the causes; the worker is replaced either way.
     """
 
     def __init__(self, workers: int):
         self.workers = workers
 
-    def _pool(self, n: int):
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        return ProcessPoolExecutor(
-            max_workers=n,
-            mp_context=mp.get_context("spawn"),
-            initializer=_watch_parent,
-            initargs=(os.getpid(),),
-        )
-
     def run(self, tasks: list[dict], on_done) -> None:
-        from concurrent.futures import FIRST_COMPLETED, wait
-        from concurrent.futures.process import BrokenProcessPool
+        from multiprocessing.connection import wait
 
-        queue = list(tasks)
-        suspects: list[dict] = []
-        pool = self._pool(max(1, min(self.workers, len(queue))))
+        todo = collections.deque(tasks)
+        pool = [_Worker(f"local:{k}") for k in range(max(1, min(self.workers, len(todo))))]
+        causes: dict[str, list[str]] = {}
+
+        def lost(w: _Worker, task: dict, cause: str) -> None:
+            done = _finished_before(task)
+            if done is not None:  # it finished just before its worker died
+                on_done(task, done)
+                return
+            causes.setdefault(task["id"], []).append(f"{cause} on {w.label}")
+            if len(causes[task["id"]]) < MAX_STARTS:
+                todo.appendleft(dict(task, avoid=w.label))
+            else:
+                on_done(task, _crashed(task, _lost_message(causes[task["id"]])))
+
         try:
-            while queue:
-                started = {t["id"]: _attempts(Path(t["run_dir"])) for t in queue}
-                pending = {pool.submit(run_one, t): t for t in queue}
-                queue = []
-                broken = False
-                while pending:
-                    finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-                    for fut in finished:
-                        task = pending.pop(fut)
-                        try:
-                            rec = fut.result()
-                        except BrokenProcessPool:
-                            broken = True
-                            run_dir = Path(task["run_dir"])
-                            done = _read_record(run_dir / "metrics.json")
-                            if (
-                                done is not None
-                                and done.get("status") in FINAL_STATUSES
-                                and (done.get("attempt") or 0) > started[task["id"]]
-                            ):
-                                on_done(task, done)  # it finished just before the break
-                            elif _attempts(run_dir) > started[task["id"]]:
-                                suspects.append(task)
-                            else:
-                                queue.append(task)
+            while todo or any(w.task is not None for w in pool):
+                for w in pool:
+                    if w.task is None and todo:
+                        task = self._pick(todo, w, pool)
+                        if task is not None:
+                            w.send(dict(task, worker=w.label))
+                busy = [w for w in pool if w.task is not None]
+                first = min(w.deadline(w.task["timeout"]) for w in busy)
+                ready = wait([w.conn for w in busy], timeout=max(0.0, first - time.monotonic()))
+                for w in busy:
+                    if any(c is w.conn for c in ready):
+                        kind, payload = w.receive()
+                        if kind == "start":
                             continue
-                        except Exception as exc:  # the task could not be sent or returned
-                            rec = _crashed(task, f"{type(exc).__name__}: {exc}")
-                        on_done(task, rec)
-                if broken:
-                    pool.shutdown(wait=True, cancel_futures=True)
-                    if queue:
-                        pool = self._pool(max(1, min(self.workers, len(queue))))
-            pool.shutdown(wait=True)
-            for task in suspects:  # each alone: a crash here is the run's own
-                pool = self._pool(1)
-                try:
-                    rec = pool.submit(run_one, task).result()
-                except BrokenProcessPool as exc:
-                    rec = _crashed(task, f"the worker process died running it ({exc})")
-                except Exception as exc:
-                    rec = _crashed(task, f"{type(exc).__name__}: {exc}")
-                finally:
-                    pool.shutdown(wait=True)
-                on_done(task, rec)
-        except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+                        task, w.task = w.task, None
+                        if kind == "done":
+                            on_done(task, payload)
+                        else:
+                            lost(w, task, payload)
+                    elif time.monotonic() >= w.deadline(w.task["timeout"]):
+                        task, w.task = w.task, None
+                        pid = w.pid
+                        kind, payload = w._over_time(task["timeout"])
+                        if kind == "timeout":
+                            on_done(task, _timed_out(task, task["timeout"], payload, pid))
+                        else:
+                            lost(w, task, payload)
+        finally:
+            for w in pool:
+                w.close()
+
+    @staticmethod
+    def _pick(todo: collections.deque, w: _Worker, pool: list[_Worker]) -> dict | None:
+        """The next task for worker ``w``: a retried run goes to another worker if one
+        is busy (it will be free) or idle; ``w`` takes it only when it is the only one."""
+        for task in todo:
+            if task.get("avoid") != w.label:
+                todo.remove(task)
+                return task
+        if len(pool) == 1:
+            return todo.popleft()
+        return None
+
+
+#: idle worker processes of this process (a Dask worker's runs), reused from run to run
+_idle: list[_Worker] = []
+_idle_lock = threading.Lock()
+
+
+def dask_run(task: dict) -> dict:
+    """Run one run of a sweep on a Dask worker: in a worker process of its own, so that a
+    run past its timeout can be ended (a Dask task is a thread; it cannot be stopped).
+
+    The worker process is kept for the worker's next run (and its in-process caches).  A
+    run that a previous attempt of this sweep already stored is not run again; one whose
+    worker died during :data:`MAX_STARTS` attempts of this sweep (Dask reschedules the runs
+    of a lost worker) is recorded failed instead of being started again.
+
+    Parameters
+    ----------
+    task : dict
+        As for :func:`run_one`, with ``timeout`` (seconds) and ``started`` (the attempts
+        before this sweep).
+
+    Returns
+    -------
+    dict
+        The run's record, or ``{"status": "lost", "cause": ...}`` if its worker process
+        died (the sweep retries it once on another Dask worker).
+    """
+    done = _finished_before(task)
+    if done is not None:
+        return done
+    run_dir = Path(task["run_dir"])
+    earlier = _attempt_lines(run_dir)[task["started"] :]
+    if len(earlier) >= MAX_STARTS:
+        where = [m[1] for m in (re.search(r"worker=(\S+)", s) for s in earlier) if m]
+        return _crashed(task, _lost_message([f"its worker {w} was lost" for w in where]))
+    try:
+        from distributed import get_worker
+
+        address = get_worker().address
+    except (ImportError, ValueError):  # not on a Dask worker
+        address = socket.gethostname()
+    task = dict(task, worker=address)
+    with _idle_lock:
+        w = _idle.pop() if _idle else _Worker(address)
+    pid = w.pid
+    try:
+        kind, payload = w.run(task, task["timeout"])
+    except BaseException:
+        w.kill()
+        raise
+    finally:
+        if w.proc is not None:
+            with _idle_lock:
+                _idle.append(w)
+    if kind == "done":
+        return payload
+    if kind == "timeout":
+        return _timed_out(task, task["timeout"], payload, w.pid or pid)
+    return {
+        "id": task["id"],
+        "status": "lost",
+        "cause": f"{payload} on {address}",
+        "worker": address,
+    }
 
 
 class _DaskPool:
-    """The workers of a Dask cluster (``distributed.Client(address)``)."""
+    """The workers of a Dask cluster (``distributed.Client(address)``).
+
+    Each run is :func:`dask_run` (a worker process per Dask worker thread, ended on a
+    timeout).  A Dask worker that dies has its runs rescheduled by the scheduler; a run whose
+    worker process dies is resubmitted here once, to another worker; either way a run is
+    started at most :data:`MAX_STARTS` times in a sweep.
+    """
 
     def __init__(self, address: str, timeout: float):
         try:
@@ -725,20 +1130,44 @@ class _DaskPool:
         self.address = address
 
     def run(self, tasks: list[dict], on_done) -> None:
-        from distributed import as_completed
+        from distributed import KilledWorker, as_completed
 
         token = os.urandom(3).hex()
-        futures = {}
-        for t in tasks:
-            fut = self.client.submit(run_one, t, key=f"mgcosim-run-{t['id']}-{token}", pure=False)
-            futures[fut] = t
+        futures: dict[Any, dict] = {}
+        causes: dict[str, list[str]] = {}
+        # by reference, from the importable module (under "python -m" this one is __main__)
+        func = importlib.import_module("orchestrator.studies.sweep").dask_run
+
+        def submit(task: dict, avoid: str | None = None):
+            n = len(causes.get(task["id"], []))
+            kw: dict[str, Any] = {}
+            if avoid:
+                info = self.client.scheduler_info(n_workers=-1).get("workers", {})
+                others = [a for a in info if a != avoid]
+                if others:
+                    kw = {"workers": others, "allow_other_workers": True}
+            key = f"mgcosim-run-{task['id']}-{token}-{n}"
+            fut = self.client.submit(func, task, key=key, pure=False, **kw)
+            futures[fut] = task
+            return fut
+
+        done = as_completed([submit(t) for t in tasks], loop=self.client.loop)
         try:
-            for fut in as_completed(futures, loop=self.client.loop):
-                task = futures[fut]
+            for fut in done:
+                task = futures.pop(fut)
                 try:
                     rec = fut.result()
-                except Exception as exc:  # KilledWorker, a lost worker, ...
+                except KilledWorker as exc:  # the scheduler's allowed-failures ran out
+                    rec = {"status": "lost", "cause": f"Dask: {exc}", "worker": None}
+                except Exception as exc:
                     rec = _crashed(task, f"Dask could not run it: {type(exc).__name__}: {exc}")
+                if rec.get("status") == "lost":
+                    causes.setdefault(task["id"], []).append(rec["cause"])
+                    starts = _attempts(Path(task["run_dir"])) - task["started"]
+                    if len(causes[task["id"]]) < MAX_STARTS and starts < MAX_STARTS:
+                        done.add(submit(task, avoid=rec.get("worker")))
+                        continue
+                    rec = _crashed(task, _lost_message(causes[task["id"]]))
                 on_done(task, rec)
         finally:
             for fut in futures:
@@ -765,20 +1194,34 @@ def _failed_record(task: dict, error, attempt: int, host, pid) -> dict[str, Any]
         "attempt": attempt,
         "host": host,
         "pid": pid,
+        "worker": task.get("worker"),
+        "rss_mb": None,
         "fingerprint": task["fingerprint"],
     }
 
 
-def _crashed(task: dict, message: str) -> dict:
-    """Record a run whose worker died (written by the sweep process)."""
+def _store_failure(task: dict, err: dict, host, pid, wall_time=None) -> dict:
+    """Record a run that could not record itself (written by whoever saw it fail)."""
     run_dir = Path(task["run_dir"])
     run_dir.mkdir(parents=True, exist_ok=True)
-    err = {"type": "WorkerDied", "message": message}
-    record = _failed_record(task, err, _attempts(run_dir), None, None)
+    record = _failed_record(task, err, _attempts(run_dir), host, pid)
+    record["wall_time"] = wall_time
     record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
+    record["end_time"] = time.time()
     _write_json_atomic(run_dir / "error.json", err)
     _write_json_atomic(run_dir / "metrics.json", record)
     return record
+
+
+def _crashed(task: dict, message: str) -> dict:
+    """Record a run whose worker died."""
+    return _store_failure(task, {"type": "WorkerDied", "message": message}, None, None)
+
+
+def _timed_out(task: dict, timeout: float, elapsed: float, pid) -> dict:
+    """Record a run whose process was ended after ``timeout`` seconds."""
+    err = {"type": "RunTimeout", "message": f"timeout after {timeout:g} s"}
+    return _store_failure(task, err, socket.gethostname(), pid, elapsed)
 
 
 # ----------------------------------------------------------------------------- summary
@@ -882,9 +1325,10 @@ def run_sweep(
     scheduler: str | None = None,
     progress: bool = True,
     *,
-    retry_failed: bool = False,
+    retry_failed: bool | None = None,
     connect_timeout: float = DEFAULT_CONNECT_TIMEOUT,
     runner: str | None = None,
+    run_timeout: float | None = None,
 ):
     """Run a sweep, storing each run as it finishes; skip the runs already done in ``out``.
 
@@ -902,18 +1346,28 @@ def run_sweep(
         which must see the same ``out`` folder and have mgcosim and the FMUs.
     progress : bool
         Show a progress bar on stderr (runs done, failed and left).
-    retry_failed : bool
-        Run again the runs recorded as failed (default: a failed run is final too).
+    retry_failed : bool, optional
+        Which runs recorded as failed run again: ``None`` (default) those that failed for
+        the environment (a timeout, a lost worker: :data:`TRANSIENT_ERRORS`), ``True``
+        every failed run, ``False`` none.  Each start is counted (``attempt``).
     connect_timeout : float
         Seconds to wait for the Dask scheduler.
     runner : str, optional
         ``"module:function"`` called as ``function(scenario, out=run_dir) -> Result``
         (default ``orchestrator.analysis.ffc:simulate``).
+    run_timeout : float, optional
+        Wall seconds a run may take (from its start in its worker) before its process is
+        ended and it is recorded failed with the error ``"timeout after N s"``; default the
+        spec's ``run_timeout``, else :func:`default_run_timeout` of each run.  ``inf``: no
+        limit.
 
     Returns
     -------
     pandas.DataFrame
         The summary: one row per run (id, name, status, fields, metrics, wall time, error).
+        ``attrs["sweep"]`` counts what happened in this call: ``ran`` (runs started),
+        ``timed_out``, ``lost_ok`` and ``lost_failed`` (runs whose worker died, retried,
+        then ok or failed); :func:`summary_line` puts them into words.
 
     Raises
     ------
@@ -933,6 +1387,11 @@ def run_sweep(
 
     spec = _as_spec(spec)
     runs = spec.expand()  # every check before anything runs or is written
+    timeout = _check_timeout(run_timeout)
+    if timeout is None:
+        timeout = spec.run_timeout
+    if retry_failed not in (None, True, False):
+        raise SweepError(f"retry_failed = {retry_failed!r} must be None, True or False")
     if scheduler is None:
         if workers is None:
             workers = os.cpu_count() or 1
@@ -954,7 +1413,7 @@ def run_sweep(
                         "(the base scenario or the fixed changes differ): use another output "
                         "folder, or remove that run folder to redo it"
                     )
-                if not (retry_failed and rec["status"] == "failed"):
+                if not (rec["status"] == "failed" and _retry(rec, retry_failed)):
                     records[r.id] = rec
                     continue
             todo.append(r)
@@ -998,6 +1457,8 @@ def run_sweep(
                 "fingerprint": r.fingerprint,
                 "run_dir": str((out / "runs" / r.id).resolve()),
                 "runner": runner,
+                "timeout": default_run_timeout(r.scenario) if timeout is None else timeout,
+                "started": _attempts(out / "runs" / r.id),
             }
             for r in todo
         ]
@@ -1011,7 +1472,70 @@ def run_sweep(
                 pool.close()
             summary = _summary_frame(runs, records)
             _write_summary(out, summary)
+    summary.attrs["sweep"] = _events(tasks, records)
     return summary
+
+
+def _retry(rec: dict, retry_failed: bool | None) -> bool:
+    """Whether a run recorded as failed runs again (see ``run_sweep``)."""
+    if retry_failed is None:
+        return ((rec.get("error") or {}).get("type")) in TRANSIENT_ERRORS
+    return bool(retry_failed)
+
+
+def _events(tasks: list[dict], records: dict[str, dict]) -> dict[str, int]:
+    """What happened to the runs started in one call of ``run_sweep``."""
+    ev = {"ran": 0, "timed_out": 0, "lost_ok": 0, "lost_failed": 0}
+    for t in tasks:
+        rec = records.get(t["id"])
+        if rec is None:
+            continue
+        ev["ran"] += 1
+        if ((rec.get("error") or {}).get("type")) == "RunTimeout":
+            ev["timed_out"] += 1
+        if (rec.get("attempt") or 0) - t["started"] >= 2:  # started again after a loss
+            ev["lost_ok" if rec.get("status") == "ok" else "lost_failed"] += 1
+    return ev
+
+
+def summary_line(df, out: str | Path) -> str:
+    """The line a sweep ends with: runs ok and failed, lost workers, timeouts, the file.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        What :func:`run_sweep` returned.
+    out : path
+        The sweep's output folder.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> df = pd.DataFrame({"status": ["ok", "ok", "failed"]})
+    >>> df.attrs["sweep"] = {"ran": 3, "timed_out": 1, "lost_ok": 1, "lost_failed": 0}
+    >>> for part in summary_line(df, "out").split("; "):
+    ...     print(part)
+    3 runs: 2 ok, 1 failed
+    1 run lost its worker and was retried (1 ok, 0 failed)
+    1 timed out -> out/summary.csv
+    """
+    counts = df["status"].value_counts()
+    n_ok, n_failed = int(counts.get("ok", 0)), int(counts.get("failed", 0))
+    parts = [f"{len(df)} runs: {n_ok} ok, {n_failed} failed"]
+    ev = df.attrs.get("sweep") or {}
+    lost_ok, lost_failed = ev.get("lost_ok", 0), ev.get("lost_failed", 0)
+    if lost_ok + lost_failed == 1:
+        parts.append(f"1 run lost its worker and was retried ({lost_ok} ok, {lost_failed} failed)")
+    elif lost_ok + lost_failed:
+        parts.append(
+            f"{lost_ok + lost_failed} runs lost their worker and were retried "
+            f"({lost_ok} ok, {lost_failed} failed)"
+        )
+    if ev.get("timed_out"):
+        parts.append(f"{ev['timed_out']} timed out")
+    if len(df) - n_ok - n_failed:
+        parts.append(f"{len(df) - n_ok - n_failed} not run")
+    return "; ".join(parts) + f" -> {Path(out) / 'summary.csv'}"
 
 
 # ----------------------------------------------------------------------------- command line
@@ -1051,10 +1575,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         metavar="S",
         help=f"seconds to wait for the scheduler (default {DEFAULT_CONNECT_TIMEOUT:g})",
     )
-    parser.add_argument(
+    retry = parser.add_mutually_exclusive_group()
+    retry.add_argument(
         "--retry-failed",
-        action="store_true",
-        help="run again the runs recorded as failed",
+        dest="retry_failed",
+        action="store_const",
+        const=True,
+        default=None,
+        help="run again every run recorded as failed (default: only those that timed out "
+        "or lost their worker)",
+    )
+    retry.add_argument(
+        "--no-retry-failed",
+        dest="retry_failed",
+        action="store_const",
+        const=False,
+        help="run none of the runs recorded as failed again",
+    )
+    parser.add_argument(
+        "--run-timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="wall seconds a run may take before its process is ended and it is recorded "
+        "failed (default: the sweep file's run_timeout, else "
+        f"{TIMEOUT_BASE:g} s + {TIMEOUT_PER_SIM_SECOND:g} x the run's stop_time; inf: none)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=main)
@@ -1075,13 +1620,12 @@ def main(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         retry_failed=args.retry_failed,
         connect_timeout=args.connect_timeout,
+        run_timeout=getattr(args, "run_timeout", None),
     )
-    counts = df["status"].value_counts()
-    n_ok, n_failed = int(counts.get("ok", 0)), int(counts.get("failed", 0))
-    print(f"{len(df)} runs: {n_ok} ok, {n_failed} failed -> {Path(args.out) / 'summary.csv'}")
+    print(summary_line(df, args.out))
     for _, row in df[df["status"] == "failed"].iterrows():
         print(f"  failed {row['id']} {row['name']}: {row['error']}")
-    return 0 if n_ok == len(df) else 1
+    return 0 if (df["status"] == "ok").all() else 1
 
 
 def cli_sweep(argv: list[str] | None = None) -> int:

@@ -346,11 +346,16 @@ def test_dask_local_cluster(local_sweep, tmp_path):
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
     ) as cluster:
         df = run_sweep(spec, tmp_path / "out", scheduler=cluster.scheduler_address)
-        pids = {rec["pid"] for rec in records(tmp_path / "out").values()}
+        recs = records(tmp_path / "out").values()
         with distributed.Client(cluster) as client:
-            worker_pids = set(client.run(os.getpid).values())
+            worker_pids = client.run(os.getpid)
+        # each run ran in a process of its Dask worker's (kept for the worker's next runs)
+        parents = {
+            r["pid"]: int(Path(f"/proc/{r['pid']}/stat").read_text().split()[3]) for r in recs
+        }
     assert list(df["status"]) == ["ok", "failed", "ok"]
-    assert pids <= worker_pids  # the runs ran in the cluster's worker processes
+    for r in recs:
+        assert parents[r["pid"]] == worker_pids[r["worker"]]
     # the same runs give the same results as on the local pool
     for k in sweep.METRIC_NAMES:
         np.testing.assert_allclose(df[k], local_df[k], rtol=1e-12)
