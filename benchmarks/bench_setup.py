@@ -37,16 +37,16 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 HERE = Path(__file__).resolve().parent
-#: the stages a run marks, in order (orchestrator.cosim.timeline)
-STAGES = [
-    ("cli", "interpreter start-up"),
-    ("modules imported", "imports"),
-    ("operating point", "operating point (power flow)"),
-    ("ffc designed", "FFC designs (linearization, p(s), (28)-(29))"),
-    ("system built", "system assembly (Norton admittances, events)"),
-    ("master start", "imports of the master, its construction"),
-    ("first step", "master: FMU instantiation and initialization"),
-]
+#: what each mark of a run (orchestrator.cosim.timeline) ends: the stage since the mark before
+STAGES = {
+    "cli": "interpreter start-up",
+    "modules imported": "imports (orchestrator, numpy, pandas, fmpy, ...)",
+    "operating point": "operating point (power flow)",
+    "ffc designed": "FFC designs (linearization, p(s), (28)-(29))",
+    "system built": "system assembly (Norton admittances, events)",
+    "master start": "system built -> master called",
+    "first step": "master: FMU instantiation and initialization",
+}
 
 
 # ---------------------------------------------------------------- in the child processes
@@ -74,7 +74,6 @@ def timed_simulate(scn, out=None, progress=False):
     _hook_first_step()
     from orchestrator.analysis import ffc
 
-    timeline.mark("modules imported")
     return ffc.simulate(scn, out=out, progress=True)  # progress: the bar marks the first step
 
 
@@ -134,7 +133,8 @@ def cold_run(cache_dir: Path | None, work: Path, tag: str) -> dict[str, float]:
         proc.wait(timeout=60)
     marks: dict[str, float] = {}
     for t, e in _events(log):
-        marks.setdefault(e, t - t0)
+        if "first step" not in marks:
+            marks[e] = t - t0
     return marks
 
 
@@ -147,12 +147,14 @@ def floor(work: Path) -> float:
     return time.perf_counter() - t0
 
 
-def _stages(marks: dict[str, float]) -> list[tuple[str, float]]:
-    out, last = [], 0.0
-    for key, label in STAGES:
-        if key in marks:
-            out.append((label, marks[key] - last))
-            last = marks[key]
+def _stages(marks: dict[str, float], origin: float = 0.0) -> list[tuple[str, float]]:
+    """(stage, duration) in time order; each mark's last time (an event marked twice, such
+    as one FFC design per operation, ends when its last one does)."""
+    out, last = [], origin
+    for key, t in sorted(marks.items(), key=lambda kv: kv[1]):
+        if key in STAGES:
+            out.append((STAGES[key], t - last))
+            last = t
     return out
 
 
@@ -207,42 +209,48 @@ def sweep_setup(cache_dir: Path, work: Path, tag: str, workers: int) -> list[dic
         current: dict | None = None
         for t, e in evs:
             if e == "run start":
-                current = {
-                    "pid": pid,
-                    "first_on_worker": not runs or all(r["pid"] != pid for r in runs),
-                    "run start": t,
-                }
+                first = all(r["pid"] != pid for r in runs)
+                current = {"pid": pid, "first_on_worker": first, "start": t, "marks": {}}
             elif current is not None:
-                current.setdefault(e, t)
+                current["marks"][e] = t
                 if e == "first step":
                     runs.append(current)
                     current = None
     return runs
 
 
+#: short column heads of the sweep table, in the order of the stages of a run
+_COLUMNS = {
+    "modules imported": "imports",
+    "operating point": "op. point",
+    "ffc designed": "FFC design",
+    "system built": "assembly",
+    "master start": "to master",
+    "first step": "master init",
+}
+
+
 def print_sweep(label: str, runs: list[dict]) -> float:
-    print(
-        f"\n{label}: {len(runs)} runs, set-up of each (from the call of the run to its first step):"
-    )
-    keys = [k for k, _ in STAGES[1:]]
-    print("    worker  first  " + "  ".join(f"{k[:14]:>14}" for k in keys) + "     total")
+    print(f"\n{label}: {len(runs)} runs, set-up of each in its worker (s, from the call of the")
+    print("run to its first step; each column the stage that ends with that mark):")
+    print("    worker  first " + "".join(f"{h:>12}" for h in _COLUMNS.values()) + "       total")
     worst = 0.0
-    for r in sorted(runs, key=lambda r: r["run start"]):
-        last, cells = r["run start"], []
-        for k in keys:
-            if k in r:
-                cells.append(f"{r[k] - last:14.3f}")
-                last = r[k]
-            else:
-                cells.append(f"{'-':>14}")
-        total = r["first step"] - r["run start"]
+    for r in sorted(runs, key=lambda r: r["start"]):
+        durations = dict(_stages(r["marks"], r["start"]))
+        cells = [durations.get(STAGES[k]) for k in _COLUMNS]
+        total = r["marks"]["first step"] - r["start"]
         worst = max(worst, total)
         print(
-            f"    {r['pid']:>6}  {'yes' if r['first_on_worker'] else 'no':>5}  "
-            + "  ".join(cells)
-            + f"  {total:8.3f}"
+            f"    {r['pid']:>6}  {'yes' if r['first_on_worker'] else 'no':>5}"
+            + "".join(f"{c:12.3f}" if c is not None else f"{'-':>12}" for c in cells)
+            + f"{total:12.3f}"
         )
-    print(f"    largest: {worst:.3f} s")
+    rest = [r["marks"]["first step"] - r["start"] for r in runs if not r["first_on_worker"]]
+    first = [r["marks"]["first step"] - r["start"] for r in runs if r["first_on_worker"]]
+    print(
+        f"    largest: {worst:.3f} s (first run on a worker: {max(first):.3f} s; "
+        f"the others: {max(rest) if rest else float('nan'):.3f} s)"
+    )
     return worst
 
 

@@ -21,15 +21,21 @@ Three load models for p(s):
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from functools import cache
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
+from orchestrator.analysis import mgmodel
 from orchestrator.analysis.mgmodel import OperationModel, operation_model, power_flow_dpl
-from orchestrator.cosim import fmus
-from orchestrator.microgrid import network
+from orchestrator.cosim import fmus, linearize, timeline
+from orchestrator.cosim.cache import ContentCache, file_digest, source_digest, versions
+from orchestrator.microgrid import builder, network
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = [
     "simulate",
@@ -41,9 +47,17 @@ __all__ = [
     "operation_states",
     "static_dpl",
     "nominal_dpl",
+    "FfcCoefficients",
+    "design_coefficients",
 ]
 
-_s = control.tf("s")
+
+@cache
+def _s():
+    """The Laplace variable (python-control is imported only when a design is computed)."""
+    import control
+
+    return control.tf("s")
 
 
 def _params():
@@ -63,22 +77,25 @@ def _array(values: dict, name: str) -> list[float]:
 def t_hat(sg: dict, e: float = 0.0) -> control.TransferFunction:
     """The prime-mover model (19) with T_1 scaled by (1 + e)."""
     t1 = sg["T1"] * (1 + e)
+    s = _s()
     return (
-        (sg["T3"] * _s + 1)
-        / (t1 * sg["T2"] * _s**2 + t1 * _s + 1)
-        * (sg["T4"] * _s + 1)
-        / ((sg["T5"] * _s + 1) * (sg["T6"] * _s + 1))
+        (sg["T3"] * s + 1)
+        / (t1 * sg["T2"] * s**2 + t1 * s + 1)
+        * (sg["T4"] * s + 1)
+        / ((sg["T5"] * s + 1) * (sg["T6"] * s + 1))
     )
 
 
 def v_hat(ig: dict, e: float = 0.0) -> control.TransferFunction:
     """The IG model (20) with T_E scaled by (1 + e)."""
-    return 1 / (ig["T_E"] * (1 + e) * _s + 1)
+    return 1 / (ig["T_E"] * (1 + e) * _s() + 1)
 
 
 def _without_rotation(om: OperationModel) -> control.StateSpace:
     """p(s) with the common-angle mode removed (angles relative to the first angle state
     of the COI reference)."""
+    import control
+
     r = om.rotation
     ref = int(np.argmax(om.coi_angle))
     n = len(r)
@@ -99,6 +116,8 @@ def reduced_p(om: OperationModel, order: int = 4) -> tuple[control.StateSpace, f
     (StateSpace, float)
         The reduced p(s) (the DC gain matched) and ||p - p_reduced||_inf.
     """
+    import control
+
     full = _without_rotation(om)
     if order == 0:
         red = control.ss([], [], [], [[float(full.dcgain())]])
@@ -130,18 +149,21 @@ def design(
     p_reduction_error: float = 0.0,
 ) -> FfcDesignResult:
     """The FFC filters (28)-(29) of every DG for a load-demand response p(s)."""
+    import control
+
+    _s_ = _s()
     sg, ig, sup = _params()
     alpha, beta, gamma = _array(sup, "alpha"), _array(sup, "beta"), _array(sup, "gamma")
     t_l, t_h = sup["T_L"], sup["T_H"]
     p_tf = control.ss2tf(p_of_s) if isinstance(p_of_s, control.StateSpace) else p_of_s
     if not isinstance(p_tf, control.TransferFunction):
         p_tf = control.tf([float(p_of_s)], [1.0])
-    roll = 1 / (t_h * _s + 1)
-    s_common = p_tf / ((t_l * _s + 1) * t_hat(sg, error)) * roll
-    h_common = p_tf / ((t_l * _s + 1) * v_hat(ig, error))
+    roll = 1 / (t_h * _s_ + 1)
+    s_common = p_tf / ((t_l * _s_ + 1) * t_hat(sg, error)) * roll
+    h_common = p_tf / ((t_l * _s_ + 1) * v_hat(ig, error))
     S = [control.minreal(a * s_common, verbose=False) for a in alpha]
     H = [
-        control.minreal((b + t_l * g * _s / (t_h * _s + 1)) * h_common, verbose=False)
+        control.minreal((b + t_l * g * _s_ / (t_h * _s_ + 1)) * h_common, verbose=False)
         for b, g in zip(beta, gamma, strict=True)
     ]
     dc = float(np.real(control.dcgain(p_tf)))
@@ -174,48 +196,188 @@ def nominal_dpl(model, before, after) -> float:
     return float(p0[en_a & ~en_b].sum() - p0[en_b & ~en_a].sum())
 
 
-@cache
-def _operation(before, after, case, label):
-    return operation_model(network_model(), before, after, case=case, label=label)
-
-
 def network_model():
     """The test microgrid's network model (shared with :mod:`orchestrator.microgrid.builder`)."""
-    from orchestrator.microgrid.builder import test_microgrid
-
-    return test_microgrid()
+    return builder.test_microgrid()
 
 
-@cache
-def _design_cached(before, after, case, load_model, order, error, label) -> FfcDesignResult:
-    model = network_model()
+@dataclass(frozen=True)
+class FfcCoefficients:
+    """The FFCs of one operation as the Supervisor takes them, and what they came from.
+
+    ``S`` and ``H`` hold one ``(num, den)`` pair per SG and per IG: the coefficients (in
+    descending powers of s) of the python-control designs of :func:`design`, bit for bit.
+    """
+
+    load_model: str
+    dpl_inf: float
+    p_reduction_error: float
+    S: list  # (num, den) per SG
+    H: list  # (num, den) per IG
+
+
+def _coefficient_pairs(systems) -> list[tuple[np.ndarray, np.ndarray]]:
+    import control
+
+    out = []
+    for sys_ in systems:
+        tf = control.ss2tf(sys_) if isinstance(sys_, control.StateSpace) else sys_
+        out.append(
+            (
+                np.array(tf.num[0][0], dtype=float).ravel(),
+                np.array(tf.den[0][0], dtype=float).ravel(),
+            )
+        )
+    return out
+
+
+def _coefficients_to_plain(c: FfcCoefficients) -> dict:
+    return {
+        "load_model": c.load_model,
+        "dpl_inf": c.dpl_inf,
+        "p_reduction_error": c.p_reduction_error,
+        "S": [list(pair) for pair in c.S],
+        "H": [list(pair) for pair in c.H],
+    }
+
+
+def _coefficients_from_plain(d: dict) -> FfcCoefficients:
+    def pairs(items, what):
+        out = []
+        for pair in items:
+            num, den = pair
+            for a in (num, den):
+                if not (isinstance(a, np.ndarray) and a.ndim == 1 and a.dtype == float):
+                    raise ValueError(f"{what}: coefficients must be 1-D float arrays")
+                if not np.all(np.isfinite(a)):
+                    raise ValueError(f"{what}: coefficients must be finite")
+            if den.size == 0:
+                raise ValueError(f"{what}: empty denominator")
+            out.append((num, den))
+        return out
+
+    if not isinstance(d["load_model"], str):
+        raise ValueError("load_model must be a string")
+    return FfcCoefficients(
+        d["load_model"],
+        float(d["dpl_inf"]),
+        float(d["p_reduction_error"]),
+        pairs(d["S"], "S"),
+        pairs(d["H"], "H"),
+    )
+
+
+_DESIGN_CACHE = ContentCache(
+    "ffc-design", encode=_coefficients_to_plain, decode=_coefficients_from_plain
+)
+
+
+def _code_version() -> dict:
+    """The code a design is computed by: this package's modules on its path and the
+    numerical libraries (part of every design's cache key)."""
+    return {
+        "source": source_digest(sys.modules[__name__], mgmodel, builder, network, linearize, fmus),
+        "versions": versions("control", "slycot", "numpy", "scipy", "fmpy"),
+    }
+
+
+def design_key(model, before, after, case: int, load_model: str, order: int, error: float):
+    """Everything an operation's FFC design is computed from (its cache key parts).
+
+    The network data, the switch states before and after, the DG parameters of the case
+    (Table IV and the microgrid's settings) and those of its load model (``order``), the
+    model error ``e``, the FMUs the design reads (the DGs it linearizes, the Supervisor
+    whose SFC parameters enter (28)-(29)) by the digest of their files (binaries and GUIDs
+    included), and the code (:func:`_code_version`).
+    """
+    return (
+        "ffc design",
+        _code_version(),
+        model,
+        tuple(bool(x) for x in before),
+        tuple(bool(x) for x in after),
+        {
+            "case": builder.CASE_PARAMETERS[case],
+            "microgrid": builder.MICROGRID_PARAMETERS,
+        },
+        str(load_model),
+        int(order),
+        float(error),
+        {
+            kind: file_digest(fmus.fmu_path(kind))
+            for kind in ("SynchronousGenerator", "InverterGenerator", "Supervisor")
+        },
+    )
+
+
+def design_coefficients(
+    model,
+    before,
+    after,
+    case: int = 1,
+    load_model: str = "network",
+    order: int = 4,
+    error: float = 0.0,
+    label: str = "",
+) -> FfcCoefficients:
+    """The FFC coefficients of one operation, cached by content (memory and disk).
+
+    The design is :func:`design` of the operation's p(s) (``load_model`` ``"network"``:
+    :func:`reduced_p` of :func:`orchestrator.analysis.mgmodel.operation_model`;
+    ``"static"``: :func:`static_dpl`; ``"nominal"``: :func:`nominal_dpl`), computed once
+    for its :func:`design_key` and then read from :mod:`orchestrator.cosim.cache`.
+    ``label`` names the operation in error messages only.
+
+    Raises
+    ------
+    ValueError
+        For an unknown ``load_model``.
+    orchestrator.analysis.mgmodel.OperationError
+        For an operation the analysis cannot take.
+    """
+    if load_model not in ("network", "static", "nominal"):
+        raise ValueError(f"load_model = {load_model!r} must be network, static or nominal")
+    parts = design_key(model, before, after, case, load_model, order, error)
+
+    def compute() -> FfcCoefficients:
+        res = _design(model, tuple(before), tuple(after), case, load_model, order, error, label)
+        return FfcCoefficients(
+            load_model,
+            float(res.dpl_inf),
+            float(res.p_reduction_error),
+            _coefficient_pairs(res.S),
+            _coefficient_pairs(res.H),
+        )
+
+    return _DESIGN_CACHE.get_or_compute(parts, compute)
+
+
+def _design(model, before, after, case, load_model, order, error, label) -> FfcDesignResult:
+    import control
+
     if load_model == "network":
-        om = _operation(before, after, case, label)
+        om = operation_model(model, before, after, case=case, label=label)
         p, err = reduced_p(om, order)
         return design(p, error, label, load_model, err)
     if load_model == "static":
         return design(
             control.tf([static_dpl(model, before, after, case)], [1.0]), error, label, load_model
         )
-    if load_model == "nominal":
-        return design(
-            control.tf([nominal_dpl(model, before, after)], [1.0]), error, label, load_model
-        )
-    raise ValueError(f"load_model = {load_model!r} must be network, static or nominal")
+    return design(control.tf([nominal_dpl(model, before, after)], [1.0]), error, label, load_model)
 
 
 def design_for_scenario(scn):
     """The ``ffc_sets(system, k, op)`` callback that
-    :func:`orchestrator.microgrid.builder.build` takes."""
-    from orchestrator.microgrid.builder import start_topology
-
+    :func:`orchestrator.microgrid.builder.build` takes: each operation's filters as
+    ``(num, den)`` pairs from :func:`design_coefficients` (cached by content)."""
     model = network_model()
-    start = start_topology(model, scn.start_topology)
+    start = builder.start_topology(model, scn.start_topology)
     states = operation_states(model, start, scn.operations)
 
     def ffc_sets(system, k, op):
         before, after = states[k]
-        res = _design_cached(
+        res = design_coefficients(
+            model,
             before,
             after,
             scn.case,
@@ -224,6 +386,7 @@ def design_for_scenario(scn):
             scn.ffc.error,
             f"{op.action} {op.switch} at {op.time:g} s",
         )
+        timeline.mark("ffc designed")
         return res.S, res.H
 
     return ffc_sets
@@ -247,8 +410,7 @@ def simulate(scn, out=None, progress: bool = False):
     -------
     orchestrator.cosim.master.Result
     """
-    from orchestrator.microgrid import builder
-
+    timeline.mark("modules imported")
     return builder.run(scn, out=out, progress=progress, ffc_sets=sets_for(scn))
 
 

@@ -23,15 +23,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cache
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
-from scipy import optimize
 
 from orchestrator.cosim import fmus
 from orchestrator.cosim.linearize import Linearization, linearize
+from orchestrator.microgrid import builder as microgrid
 from orchestrator.microgrid import network
 from orchestrator.microgrid.network import admittance_matrix, load_current
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = [
     "droop_shares",
@@ -130,6 +133,8 @@ class OperationModel:
 
     def p_system(self) -> control.StateSpace:
         """p(s) of (14)-(16): NR step -> Delta P_L (= Delta P_DG), as a state space."""
+        import control
+
         b = (self.B_MG @ self.dI_T).reshape(-1, 1)
         d = np.array([[-(self.K_I @ self.dI_T)]])
         return control.ss(self.A_MG, b, self.K_X.reshape(1, -1), d)
@@ -155,6 +160,8 @@ class OperationModel:
 
     def df_system(self) -> control.StateSpace:
         """b(s) of (15): NR step -> Delta f (COI, pu), with dFR held at zero."""
+        import control
+
         b = (self.B_MG @ self.dI_T).reshape(-1, 1)
         return control.ss(self.A_MG, b, self.coi.reshape(1, -1), 0.0)
 
@@ -207,8 +214,6 @@ def operation_model(
     OperationError
         If the operation does not change the topology, or leaves a DG de-energized.
     """
-    from orchestrator.microgrid import builder as microgrid
-
     before, after = tuple(bool(x) for x in before), tuple(bool(x) for x in after)
     check_operation(model, before, after, label)
     en_b = network.energized_nodes(model, before)
@@ -363,15 +368,13 @@ def droop_shares(model, case: int = 2) -> np.ndarray:
     SG g: r_g / m, IG i: r_i / n (r = S_rated / S_base), normalized; the inertia emulation
     K s / (T_f s + 1) has no steady-state gain.
     """
-    from orchestrator.microgrid.builder import CASE_PARAMETERS
-
     m = (
-        CASE_PARAMETERS[case]
+        microgrid.CASE_PARAMETERS[case]
         .get("SynchronousGenerator", {})
         .get("m", fmus.start_values("SynchronousGenerator")["m"])
     )
     n = (
-        CASE_PARAMETERS[case]
+        microgrid.CASE_PARAMETERS[case]
         .get("InverterGenerator", {})
         .get("n", fmus.start_values("InverterGenerator")["n"])
     )
@@ -398,7 +401,7 @@ def power_flow_dpl(model, before, after, case: int = 2) -> dict:
     OperationError
         If either power flow has no solution.
     """
-    from orchestrator.microgrid import builder as microgrid
+    from scipy import optimize
 
     check_operation(model, before, after)
     try:

@@ -3,9 +3,10 @@
 :func:`build` turns a :class:`~orchestrator.microgrid.scenario.Scenario` into the master's
 components, connections and events:
 
-* the network data (``orchestrator/microgrid/data``) and an islanded pandapower power flow of the
-  start topology (generation shared in proportion to rating) give every DG its P0, Q0, V0,
-  theta0, so every unit starts in equilibrium;
+* the network data (``orchestrator/microgrid/data``) and an islanded power flow of the start
+  topology (active and reactive generation shared in proportion to rating, one Newton solve
+  checked against pandapower in the tests) give every DG its P0, Q0, V0, theta0, so every
+  unit starts in equilibrium; it is cached by content (:mod:`orchestrator.cosim.cache`);
 * the Norton admittances G_N, B_N that the Network folds into its admittance matrix are read
   from the DG FMUs themselves (calculatedParameters), not retyped;
 * switch operations become Boolean events on the Network at their exact times;
@@ -18,13 +19,16 @@ components, connections and events:
 
 from __future__ import annotations
 
+import shutil
+import sys
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
 import numpy as np
 
-from orchestrator.cosim import fmus
+from orchestrator.cosim import fmus, timeline
+from orchestrator.cosim.cache import ContentCache, file_digest, source_digest, versions
 from orchestrator.cosim.delays import LinkModel
 from orchestrator.cosim.master import (
     Component,
@@ -78,95 +82,83 @@ class System:
 
 
 def operating_point(
-    model: network.NetworkModel, states: tuple[bool, ...], v_ref: float = 1.0, tol: float = 1e-7
+    model: network.NetworkModel, states: tuple[bool, ...], v_ref: float = 1.0, tol: float = 1e-10
 ) -> network.PowerFlowResult:
     """Power flow with active AND reactive generation shared in proportion to rating.
 
-    The first DG holds ``|V| = v_ref`` and the angle reference; every other DG holds the
-    |V| that makes its reactive output its rating's share of the total (a chord iteration
-    on the voltage set points with a finite-difference dQ/d|V|), and its active output its
-    rating's share.  Pandapower solves each power flow.  The DGs' AVRs then hold these
-    voltages, as the paper's local voltage control does.
+    The first DG holds ``|V| = v_ref`` and the angle reference; every DG supplies its
+    rating's share of the total active and of the total reactive output, each DG's |V|
+    being what makes it so (one Newton solve,
+    :func:`orchestrator.microgrid.network.shared_power_flow`; pandapower is its independent
+    check in the tests).  The DGs' AVRs then hold these voltages, as the paper's local
+    voltage control does.  The DG outputs are those the solved voltages imply, so the units
+    start in exact equilibrium.
 
-    The shares are met to ``tol`` (pu on S_base; pandapower's own solution noise in Q is
-    about 1e-8 pu here); the returned flow is one consistent power-flow solution, so the
-    units start in exact equilibrium whatever the sharing residual.
+    The result is cached by content (:mod:`orchestrator.cosim.cache`): the network data, the
+    switch states, ``v_ref``, ``tol`` and the code of this module and of ``network``; runs
+    in one process share it, and other processes read it from the disk cache.  Treat it as
+    read-only.
+
+    Raises
+    ------
+    RuntimeError
+        If the power flow has no solution, or if its solution asks a DG for more than its
+        rating (no operating point the DGs can hold).
     """
-    key = (id(model), tuple(bool(x) for x in states), v_ref, tol)
-    if key not in _OP_CACHE:
-        _OP_CACHE[key] = _operating_point(model, key[1], v_ref, tol)
-    return _OP_CACHE[key]
+    states = tuple(bool(x) for x in states)
+    parts = ("operating point", _code_version(), model, states, float(v_ref), float(tol))
+    return _OP_CACHE.get_or_compute(parts, lambda: _operating_point(model, states, v_ref, tol))
 
 
-_OP_CACHE: dict = {}
+def _code_version() -> dict:
+    """What the set-up results of this module are computed by (part of every cache key)."""
+    return {
+        "source": source_digest(network, sys.modules[__name__]),
+        "versions": versions("numpy", "scipy"),
+    }
 
 
 def _operating_point(model, states, v_ref, tol) -> network.PowerFlowResult:
-    dgs = model.dgs
-    share = np.array([d.s_rated_mva for d in dgs])
-    share = share / share.sum()
-    v = np.full(len(dgs), v_ref)
-    # first guess of the total output: the nominal demand of the energized nodes
-    energized = network.energized_nodes(model, states)
-    p_guess = float(sum(n.p0 for n, e in zip(model.nodes, energized, strict=True) if e))
-    # one pandapower net for the whole iteration: only the set points change (building a
-    # net costs far more than solving it)
-    net = network.to_pandapower(
-        model, states, {d.name: (share[k] * p_guess, v[k]) for k, d in enumerate(dgs)}
-    )
-
-    def solve(vset, p_total):
-        net.gen["p_mw"] = share * p_total * model.s_base_mva
-        net.gen["vm_pu"] = vset
-        res = network.solve_pandapower(model, net, distributed_slack=False)
-        return _dg_outputs_from_voltages(model, states, res)
-
-    def q_error(res):
-        return res.q_dg[1:] - share[1:] * res.q_dg.sum()
-
-    res = solve(v, p_guess)
-    res = solve(v, res.p_dg.sum())
-    # dQ/d|V| of the non-reference DGs, once (chord method)
-    jac = np.zeros((len(dgs) - 1, len(dgs) - 1))
-    e0 = q_error(res)
-    for k in range(1, len(dgs)):
-        dv = v.copy()
-        dv[k] += 1e-4
-        jac[:, k - 1] = (q_error(solve(dv, res.p_dg.sum())) - e0) / 1e-4
-    e = q_error(res)
-    for _ in range(30):
-        if np.max(np.abs(e)) < tol and abs(res.p_dg[0] - share[0] * res.p_dg.sum()) < tol:
-            return res
-        step = -np.linalg.solve(jac, e)
-        v[1:] += step
-        res = solve(v, res.p_dg.sum())
-        e_new = q_error(res)
-        # Broyden's update keeps the Jacobian current at no extra power flows
-        jac += np.outer(e_new - e - jac @ step, step) / (step @ step)
-        e = e_new
-    raise RuntimeError(
-        f"reactive power sharing did not converge: largest error {np.max(np.abs(q_error(res)))}"
-    )
-
-
-def _dg_outputs_from_voltages(
-    model, states, pf: network.PowerFlowResult
-) -> network.PowerFlowResult:
-    """Recompute each DG's P and Q from the solved voltages (S = V conj(Y V - I_load)).
-
-    pandapower 3.5 reports the reactive output of a PV generator at a bus that also has a
-    ZIP load with an error of up to 4e-5 pu here (the bus balance with the reported values
-    does not close, while the voltages solve the network to 5e-8); the DGs are initialized
-    from the voltages, so their outputs must be the ones those voltages imply.
-    """
-    n = len(model.nodes)
-    v = pf.v[:n]
-    i_net = network.admittance_matrix(model, states) @ v - network.load_current(model, v)
-    idx = model.node_index()
-    s = np.array([v[idx[d.node]] * np.conj(i_net[idx[d.node]]) for d in model.dgs])
-    pf.p_dg = s.real.copy()
-    pf.q_dg = s.imag.copy()
+    pf = network.shared_power_flow(model, states, v_ref=v_ref, tol=tol)
+    rating = np.array([d.s_rated_mva for d in model.dgs]) / model.s_base_mva
+    s = np.abs(pf.p_dg + 1j * pf.q_dg)
+    over = np.flatnonzero(s > rating)
+    if over.size:
+        k = int(over[0])
+        raise RuntimeError(
+            f"no operating point within the DG ratings: {model.dgs[k].name} would supply "
+            f"|S| = {s[k]:.4g} pu, its rating is {rating[k]:.4g} pu (on S_base = "
+            f"{model.s_base_mva:g} MVA)"
+        )
     return pf
+
+
+def _pf_to_plain(pf: network.PowerFlowResult) -> dict:
+    return {
+        "v": pf.v,
+        "energized": pf.energized,
+        "p_dg": pf.p_dg,
+        "q_dg": pf.q_dg,
+        "p_load": pf.p_load,
+        "q_load": pf.q_load,
+        "p_loss": pf.p_loss,
+        "p_pv": pf.p_pv,
+    }
+
+
+def _pf_from_plain(d: dict) -> network.PowerFlowResult:
+    pf = network.PowerFlowResult(**d)
+    n = len(pf.v)
+    if pf.v.dtype != complex or pf.energized.dtype != bool or pf.energized.shape != (n,):
+        raise ValueError("an operating point with arrays of the wrong type or size")
+    if pf.p_dg.shape != pf.q_dg.shape or not all(
+        isinstance(getattr(pf, f), float) for f in ("p_load", "q_load", "p_loss", "p_pv")
+    ):
+        raise ValueError("an operating point with bad DG outputs or totals")
+    return pf
+
+
+_OP_CACHE = ContentCache("operating-point", encode=_pf_to_plain, decode=_pf_from_plain)
 
 
 @cache
@@ -191,18 +183,25 @@ def start_topology(model: network.NetworkModel, ops: tuple[str, ...]) -> tuple[b
     return tuple(state)
 
 
-@cache
 def _norton(kind: str, s_rated: float) -> tuple[float, float]:
-    """G_N, B_N of a DG FMU with rating ``s_rated``, read from the FMU after initialization."""
+    """G_N, B_N of a DG FMU with rating ``s_rated``, read from the FMU after initialization
+    (cached by the FMU file's content and the rating)."""
+    path = fmus.fmu_path(kind)
+    parts = ("norton", _code_version(), file_digest(path), kind, float(s_rated))
+    g, b = _NORTON_CACHE.get_or_compute(parts, lambda: _read_norton(path, float(s_rated)))
+    return g, b
+
+
+def _read_norton(path: Path, s_rated: float) -> list[float]:
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    path = str(fmus.fmu_path(kind))
-    md = read_model_description(path)
+    md = read_model_description(str(path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzip = extract(str(path))
     fmu = FMU2Slave(
         guid=md.guid,
-        unzipDirectory=extract(path),
+        unzipDirectory=unzip,
         modelIdentifier=md.coSimulation.modelIdentifier,
         instanceName="norton",
     )
@@ -215,7 +214,17 @@ def _norton(kind: str, s_rated: float) -> tuple[float, float]:
     finally:
         fmu.terminate()
         fmu.freeInstance()
-    return float(g), float(b)
+        shutil.rmtree(unzip, ignore_errors=True)
+    return [float(g), float(b)]
+
+
+def _norton_from_plain(d) -> tuple[float, float]:
+    if not (isinstance(d, list) and len(d) == 2 and all(isinstance(x, float) for x in d)):
+        raise ValueError(f"a Norton admittance must be two floats, got {d!r}")
+    return d[0], d[1]
+
+
+_NORTON_CACHE = ContentCache("norton-admittance", encode=list, decode=_norton_from_plain)
 
 
 def dg_units(model: network.NetworkModel, pf: network.PowerFlowResult, case: int = 2):
@@ -280,7 +289,9 @@ def build(scn: Scenario, ffc_sets=None) -> System:
     scn : Scenario
     ffc_sets : callable, optional
         ``ffc_sets(system, k, op) -> (sg_filters, ig_filters)``: the FFC transfer functions
-        S_g(s), H_i(s) of operation ``k`` (python-control systems), used in case 1.  Required
+        S_g(s), H_i(s) of operation ``k`` (python-control systems or ``(num, den)``
+        coefficient pairs, as :mod:`orchestrator.microgrid.supervisor` takes them), used in
+        case 1.  Required
         when an operation of a case-1 scenario has an FFC: the layer above designs them
         (:func:`orchestrator.analysis.ffc.design_for_scenario`), this layer does not.
 
@@ -296,6 +307,7 @@ def build(scn: Scenario, ffc_sets=None) -> System:
     model = test_microgrid()
     states = start_topology(model, scn.start_topology)
     pf = operating_point(model, states)
+    timeline.mark("operating point")
     case = CASE_PARAMETERS[scn.case]
     comps: list[Component] = []
     conns: list[Connection] = []
@@ -364,6 +376,7 @@ def build(scn: Scenario, ffc_sets=None) -> System:
         system.record = [tuple(r.split(".", 1)) for r in scn.record]
     else:
         system.record = DEFAULT_RECORD(model, sg, ig)
+    timeline.mark("system built")
     return system
 
 
@@ -468,4 +481,5 @@ def make_master(system: System, scn: Scenario, progress: bool = False) -> Master
 def run(scn: Scenario, out: Path | None = None, progress: bool = False, ffc_sets=None) -> Result:
     """Build and run one scenario; ``out`` receives results.parquet (and error.json)."""
     system = build(scn, ffc_sets)
+    timeline.mark("master start")
     return make_master(system, scn, progress).run(scn.stop_time, system.events, out=out)

@@ -116,6 +116,7 @@ __all__ = [
     "to_pandapower",
     "run_power_flow",
     "norton_currents",
+    "shared_power_flow",
 ]
 
 #: Folder with the project's copy of the feeder data.
@@ -1367,3 +1368,163 @@ def load_current(model: NetworkModel, v: np.ndarray, scale: float = 1.0) -> np.n
         s = scale * complex(n.p0 * (zp * m * m + ip * m + pp), n.q0 * (zq * m * m + iq * m + pq))
         out[k] = -np.conj(s / v[k])
     return out
+
+
+# ------------------------------------------------------- the project's own power flow
+
+
+def _island_labels(model: NetworkModel, closed: Sequence[bool]) -> np.ndarray:
+    """Connected-component label of every node over the conducting branches."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    idx = model.node_index()
+    conducting = _closed_branches(model, closed)
+    rows = [idx[b.from_node] for b, c in zip(model.branches, conducting, strict=True) if c]
+    cols = [idx[b.to_node] for b, c in zip(model.branches, conducting, strict=True) if c]
+    n = len(model.nodes)
+    graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    return connected_components(graph, directed=False)[1]
+
+
+def shared_power_flow(
+    model: NetworkModel,
+    switch_states: Sequence[bool] | None = None,
+    *,
+    v_ref: float = 1.0,
+    load_scale: float = 1.0,
+    tol: float = 1e-10,
+    max_iter: int = 25,
+) -> PowerFlowResult:
+    """Islanded power flow in which the DGs share active AND reactive power by rating.
+
+    One Newton solve (analytic Jacobian, flat start) of the island of the first DG:
+    unknowns the node voltages (real and imaginary parts) and the total DG output
+    P + jQ; equations the complex power balance of every node of the island (ZIP loads,
+    ``P(V) = p0 (zp |V|^2 + ip |V| + pp)``, lines with charging, DG k injecting
+    ``w_k (P + jQ)`` with ``w_k = S_rated,k / sum S_rated``) and the reference
+    ``V = v_ref + 0j`` at the first DG's node.  A conventional power flow (pandapower with
+    distributed slack) shares only P and holds every DG's |V|; here each DG's |V| is what
+    makes its Q its share, which is the operating point the DGs' AVRs then hold.
+
+    Parameters
+    ----------
+    model : NetworkModel
+    switch_states : sequence of bool, optional
+        True = closed, in ``model.switches`` order (default: the initial states).
+    v_ref : float
+        |V| at the first DG (its angle is the reference, 0).
+    load_scale : float
+        Multiplies every load (the Network FMU's ``load_scale``).
+    tol : float
+        Largest complex power mismatch of any node at the solution (pu on S_base).
+    max_iter : int
+        Newton iterations before giving up.
+
+    Returns
+    -------
+    PowerFlowResult
+        Voltages 0 (and DG outputs 0) outside the first DG's island; ``p_dg``, ``q_dg``
+        from the solved voltages (``S = V conj(Y V) + S_load`` at each DG node, split by
+        rating between DGs on one node); ``p_pv`` = 0 (no PV injection).
+
+    Raises
+    ------
+    RuntimeError
+        If Newton does not converge (no solution near the flat start, e.g. too much load).
+
+    Examples
+    --------
+    >>> from orchestrator.microgrid import network
+    >>> mg = network.build_test_microgrid()
+    >>> pf = network.shared_power_flow(mg)
+    >>> w = [d.s_rated_mva for d in mg.dgs]
+    >>> bool(abs(pf.q_dg / pf.q_dg.sum() - w / sum(w)).max() < 1e-9)
+    True
+    """
+    closed = model.initial_switch_states() if switch_states is None else tuple(switch_states)
+    labels = _island_labels(model, closed)
+    idx = model.node_index()
+    ref_node = idx[model.dgs[0].node]
+    sel = np.flatnonzero(labels == labels[ref_node])
+    pos = {int(k): i for i, k in enumerate(sel)}
+    n = len(sel)
+    y = admittance_matrix(model, closed)[np.ix_(sel, sel)]
+    yc = np.conj(y)
+    nodes = [model.nodes[k] for k in sel]
+    p0 = load_scale * np.array([nd.p0 for nd in nodes])
+    q0 = load_scale * np.array([nd.q0 for nd in nodes])
+    zp, ip, pp = np.array([nd.zip_p for nd in nodes]).T
+    zq, iq, pq = np.array([nd.zip_q for nd in nodes]).T
+    live = [k for k, d in enumerate(model.dgs) if int(idx[d.node]) in pos]
+    rating = np.array([model.dgs[k].s_rated_mva for k in live])
+    w_dg = rating / rating.sum()
+    gw = np.zeros(n)
+    for k, w in zip(live, w_dg, strict=True):
+        gw[pos[int(idx[model.dgs[k].node])]] += w
+    r = pos[int(ref_node)]
+
+    def loads(m):
+        s = p0 * (zp * m * m + ip * m + pp) + 1j * q0 * (zq * m * m + iq * m + pq)
+        ds = p0 * (2 * zp * m + ip) + 1j * q0 * (2 * zq * m + iq)
+        return s, ds
+
+    x = np.concatenate([np.full(n, float(v_ref)), np.zeros(n), [p0.sum(), q0.sum()]])
+    mismatch = math.inf
+    for _ in range(max_iter + 1):
+        v = x[:n] + 1j * x[n : 2 * n]
+        cur = y @ v
+        m = np.abs(v)
+        s_l, ds_l = loads(m)
+        res = v * np.conj(cur) + s_l - gw * complex(x[2 * n], x[2 * n + 1])
+        f = np.concatenate([res.real, res.imag, [x[r] - v_ref, x[n + r]]])
+        mismatch = float(np.max(np.abs(f))) if np.all(np.isfinite(f)) else math.inf
+        if mismatch < tol:
+            break
+        if not math.isfinite(mismatch) or np.any(m == 0):
+            break
+        d_e = np.diag(np.conj(cur)) + v[:, None] * yc + np.diag(ds_l * x[:n] / m)
+        d_f = 1j * np.diag(np.conj(cur)) - 1j * v[:, None] * yc + np.diag(ds_l * x[n : 2 * n] / m)
+        jac = np.zeros((2 * n + 2, 2 * n + 2))
+        jac[:n, :n], jac[n : 2 * n, :n] = d_e.real, d_e.imag
+        jac[:n, n : 2 * n], jac[n : 2 * n, n : 2 * n] = d_f.real, d_f.imag
+        jac[:n, 2 * n], jac[:n, 2 * n + 1] = -gw, 0.0
+        jac[n : 2 * n, 2 * n + 1] = -gw
+        jac[2 * n, r] = 1.0
+        jac[2 * n + 1, n + r] = 1.0
+        try:
+            x = x - np.linalg.solve(jac, f)
+        except np.linalg.LinAlgError:
+            break
+    if not mismatch < tol:
+        raise RuntimeError(
+            f"power flow did not converge in {max_iter} Newton iterations: largest "
+            f"mismatch {mismatch:.3g} pu"
+        )
+    v_all = np.zeros(len(model.nodes), dtype=complex)
+    v_all[sel] = v
+    s_gen = v * np.conj(cur) + s_l  # generation at each node of the island
+    p_dg = np.zeros(len(model.dgs))
+    q_dg = np.zeros(len(model.dgs))
+    for k, w in zip(live, w_dg, strict=True):
+        i = pos[int(idx[model.dgs[k].node])]
+        p_dg[k] = s_gen[i].real * w / gw[i]
+        q_dg[k] = s_gen[i].imag * w / gw[i]
+    # line losses (the series resistances) of the conducting branches
+    loss = 0.0
+    for b, c in zip(model.branches, _closed_branches(model, closed), strict=True):
+        i, j = idx[b.from_node], idx[b.to_node]
+        if c and v_all[i] != 0:
+            loss += abs(v_all[i] - v_all[j]) ** 2 * b.r / (b.r * b.r + b.x * b.x)
+    energized = np.zeros(len(model.nodes), dtype=bool)
+    energized[sel] = True
+    return PowerFlowResult(
+        v=v_all,
+        energized=energized,
+        p_dg=p_dg,
+        q_dg=q_dg,
+        p_load=float(s_l.real.sum()),
+        q_load=float(s_l.imag.sum()),
+        p_loss=float(loss),
+        p_pv=0.0,
+    )
