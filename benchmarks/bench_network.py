@@ -1,15 +1,28 @@
-"""Cost of the Network FMU: one network solve and one doStep at h = 1 ms (raw fmpy calls).
+"""Cost of the Network FMU's solve at the default communication step (raw fmi2 calls).
 
 Usage::
 
-    MGCOSIM_FMU_DIR=<dir with Network.fmu> python benchmarks/bench_network.py [--n 2000]
+    MGCOSIM_FMU_DIR=<dir with the FMUs> PYTHONPATH=. python benchmarks/bench_network.py \
+        [--n 2000] [--no-replay]
 
-"Solve" = change the DG Norton currents (as a master does every step; a small change, so the
-solver reuses its factorization) and read every output; "solve, new topology" = toggle a
-switch and read the outputs (Y rebuilt and refactorized); "doStep" = one fmi2DoStep of
-1 ms with the inputs changed before it, followed by reading the outputs (the full per-step
-cost for a master); "doStep, inputs unchanged" = the step alone.  Each figure is the
-median of n repetitions of the raw ctypes calls with preallocated buffers.
+Figures (median of n repetitions of raw ctypes calls with preallocated buffers, so the
+Python-side cost is the same in every row):
+
+* "call overhead": set the DG Norton currents to the values they already have and read
+  every Real output.  Nothing is solved (the inputs did not change); this is the cost of the
+  two fmi2 calls from Python, which a compiled master does not pay;
+* "solve": change the Norton currents (a small change, as from one step to the next) and
+  read every output; "solve only" is that minus the call overhead;
+* "solve, new topology": toggle a switch (Y rebuilt, Jacobian refactorized) and read;
+* "doStep h with changed inputs + read outputs": the full per-step cost for a master;
+* "replay": the Network inputs of a real run, the single-event scenario's first operation
+  (TSW4 closes) moved to 0.5 s, stopped at 1.5 s, case 2, at the default step
+  ``DEFAULT_STEP`` (recorded by the Python master first, then fed to a fresh Network
+  instance step by step: set the currents, apply the switch event, doStep, read every
+  output).  Median, mean and 90th percentile of the per-step cost, minus the call overhead.
+
+Every fmi2 call's status is checked: a status other than fmi2OK stops the benchmark with the
+call, the time and the message the FMU logged.
 """
 
 from __future__ import annotations
@@ -17,12 +30,42 @@ from __future__ import annotations
 import argparse
 import ctypes
 import statistics
+import sys
 import time
+from pathlib import Path
 
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+import numpy as np
 
-from orchestrator.cosim import fmus
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+from fmi_driver import OK, Driver  # noqa: E402
+
+from orchestrator.cosim import fmus  # noqa: E402
+from orchestrator.microgrid import builder, scenario  # noqa: E402
+from orchestrator.microgrid.scenario import DEFAULT_STEP, Operation  # noqa: E402
+
+T_OP, STOP = 0.5, 1.5
+
+
+class FmiError(RuntimeError):
+    """An fmi2 call returned a status other than fmi2OK."""
+
+
+def check(d: Driver, status: int, call: str) -> None:
+    """Raise :class:`FmiError` unless ``status`` is fmi2OK.
+
+    Parameters
+    ----------
+    d : Driver
+        The instance (its last logged message goes into the error).
+    status : int
+        The fmi2Status the call returned.
+    call : str
+        What was called (for the message).
+    """
+    if status != OK:
+        raise FmiError(f"{call} returned status {status}: {d.last_error()}")
 
 
 def _median_us(fn, n: int) -> float:
@@ -34,90 +77,216 @@ def _median_us(fn, n: int) -> float:
     return statistics.median(times) / 1e3
 
 
+def recorded_inputs():
+    """The Network's start values, switch events and DG currents of the replayed run.
+
+    Returns
+    -------
+    start : dict
+        Start values of the ``net`` component.
+    events : list of (float, str, bool)
+        Time, switch variable and value of each switch event.
+    times : numpy.ndarray
+        Communication points.
+    currents : dict of str to numpy.ndarray
+        ``I_re[k]``, ``I_im[k]`` at every communication point.
+    """
+    base = scenario.load(ROOT / "scenarios" / "single_event.toml")
+    first = base.operations[0]
+    op = Operation(time=T_OP, switch=first.switch, action=first.action, ffc=first.ffc)
+    n_dg = 8
+    names = [f"I_{p}[{k + 1}]" for p in ("re", "im") for k in range(n_dg)]
+    scn = base.with_changes(
+        case=2,
+        stop_time=STOP,
+        operations=(op,),
+        step=DEFAULT_STEP,
+        decimation=1,
+        record=tuple(f"net.{x}" for x in names),
+    )
+    system = builder.build(scn)
+    start = next(c.start for c in system.components if c.name == "net")
+    events = [(e.time, e.variable, e.value) for e in system.events if e.component == "net"]
+    res = builder.run(scn)
+    if not res.ok:
+        raise RuntimeError(f"the recorded run failed: {res.error}")
+    return (
+        start,
+        events,
+        res.data.index.to_numpy(),
+        {x: res.data[f"net.{x}"].to_numpy() for x in names},
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark and print its figures.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Command-line arguments (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 on success (an fmi2 error raises :class:`FmiError`).
+    """
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=2000, help="repetitions per figure")
+    ap.add_argument("--no-replay", dest="replay", action="store_false", help="skip the replay")
     args = ap.parse_args(argv)
+    h = DEFAULT_STEP
 
     path = fmus.fmu_path("Network")
-    md = read_model_description(str(path))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    unzip = extract(str(path))
-    fmu = FMU2Slave(
-        guid=md.guid, unzipDirectory=unzip, modelIdentifier="Network", instanceName="bench"
-    )
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
-    f = fmu._functions  # the raw ctypes functions
-    c = fmu.component
-
+    d = Driver(path)
+    if not d.ok:
+        raise FmiError(f"fmi2Instantiate failed: {d.messages}")
+    check(d, d.init({}), "initialization")
+    md = d.md
+    raw, c = d.raw, d.c
     n_dg = sum(1 for v in md.modelVariables if v.name.startswith("I_re["))
     in_names = [f"I_re[{k + 1}]" for k in range(n_dg)] + [f"I_im[{k + 1}]" for k in range(n_dg)]
     out_names = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
-    in_vr = (ctypes.c_uint * len(in_names))(*[vr[x] for x in in_names])
-    out_vr = (ctypes.c_uint * len(out_names))(*[vr[x] for x in out_names])
+    in_vr = (ctypes.c_uint * len(in_names))(*[d.vr[x] for x in in_names])
+    out_vr = (ctypes.c_uint * len(out_names))(*[d.vr[x] for x in out_names])
     out = (ctypes.c_double * len(out_names))()
-    start = [float(md.modelVariables[vr[x]].start) for x in in_names]
+    start = [float(d.var[x].start) for x in in_names]
     vals = [
         (ctypes.c_double * len(in_names))(*[s * (1 + 1e-4 * ((k % 7) - 3)) for s in start])
         for k in range(7)
     ]
-    sw_vr = (ctypes.c_uint * 1)(vr["sw[8]"])  # TSW1
+    sw_vr = (ctypes.c_uint * 1)(d.vr["sw[8]"])  # TSW1
     sw_val = [(ctypes.c_int * 1)(0), (ctypes.c_int * 1)(1)]
-    it_vr = (ctypes.c_uint * 1)(vr["n_iter"])
-    it = (ctypes.c_int * 1)()
+    it_vr = (ctypes.c_uint * 2)(d.vr["n_iter"], d.vr["n_factor"])
+    it = (ctypes.c_int * 2)()
     n_in, n_out = len(in_names), len(out_names)
-    set_real, get_real, do_step = f["fmi2SetReal"], f["fmi2GetReal"], f["fmi2DoStep"]
-    set_bool, get_int = f["fmi2SetBoolean"], f["fmi2GetInteger"]
-    iters = []
-
-    def solve(k):
-        set_real(c, in_vr, n_in, vals[k % 7])
-        get_real(c, out_vr, n_out, out)
-
-    def solve_topology(k):
-        set_bool(c, sw_vr, 1, sw_val[k % 2])
-        get_real(c, out_vr, n_out, out)
-
-    h = 1e-3
+    set_real, get_real, do_step = raw["fmi2SetReal"], raw["fmi2GetReal"], raw["fmi2DoStep"]
+    set_bool, get_int = raw["fmi2SetBoolean"], raw["fmi2GetInteger"]
     t = [0.0]
 
+    # the status of every call is checked; the checks cost the same in every row
+    def solve(k):
+        check(d, set_real(c, in_vr, n_in, vals[k % 7]), "fmi2SetReal")
+        check(d, get_real(c, out_vr, n_out, out), "fmi2GetReal")
+
+    def same(k):
+        check(d, set_real(c, in_vr, n_in, vals[0]), "fmi2SetReal")
+        check(d, get_real(c, out_vr, n_out, out), "fmi2GetReal")
+
+    def solve_topology(k):
+        check(d, set_bool(c, sw_vr, 1, sw_val[k % 2]), "fmi2SetBoolean")
+        check(d, get_real(c, out_vr, n_out, out), "fmi2GetReal")
+
     def step_changed(k):
-        set_real(c, in_vr, n_in, vals[k % 7])
-        do_step(c, t[0], h, 1)
+        check(d, set_real(c, in_vr, n_in, vals[k % 7]), "fmi2SetReal")
+        check(d, do_step(c, t[0], h, 1), f"fmi2DoStep at t = {t[0]:.6f}")
         t[0] += h
-        get_real(c, out_vr, n_out, out)
+        check(d, get_real(c, out_vr, n_out, out), "fmi2GetReal")
 
     def step_only(k):
-        do_step(c, t[0], h, 1)
+        check(d, do_step(c, t[0], h, 1), f"fmi2DoStep at t = {t[0]:.6f}")
         t[0] += h
 
-    for _ in range(50):  # warm up
-        solve(_)
-    res = {}
-    res["solve (DG currents changed, read all outputs)"] = _median_us(solve, args.n)
-    for k in range(20):
+    for k in range(50):  # warm up
         solve(k)
-        get_int(c, it_vr, 1, it)
+    iters = []
+    for k in range(21):
+        solve(k)
+        check(d, get_int(c, it_vr, 2, it), "fmi2GetInteger")
         iters.append(it[0])
+    res = {}
+    same(0)
+    overhead = _median_us(same, args.n)
+    res["call overhead: same inputs set, outputs read (no solve)"] = overhead
+    res["solve: DG currents changed, outputs read"] = _median_us(solve, args.n)
+    res["  solve only (minus the call overhead)"] = res["solve: DG currents changed, outputs read"] - overhead
     res["solve, new topology (a switch toggled)"] = _median_us(solve_topology, args.n // 4)
-    set_bool(c, sw_vr, 1, sw_val[0])
-    res["doStep h = 1 ms with changed inputs + read outputs"] = _median_us(step_changed, args.n)
-    res["doStep h = 1 ms, inputs unchanged"] = _median_us(step_only, args.n)
-    n_out_real = n_out
+    check(d, set_bool(c, sw_vr, 1, sw_val[0]), "fmi2SetBoolean")
+    res[f"doStep h = {h * 1e3:g} ms with changed inputs + outputs read"] = _median_us(
+        step_changed, args.n
+    )
+    res[f"doStep h = {h * 1e3:g} ms, inputs unchanged"] = _median_us(step_only, args.n)
     print(f"Network FMU {path}")
     print(
-        f"{md.numberOfEventIndicators} event indicators, {n_out_real} real outputs, "
-        f"median of {args.n} calls (raw ctypes, preallocated buffers)"
+        f"{n_out} real outputs, {n_in} real inputs changed per solve; median of {args.n} "
+        f"calls (raw ctypes, preallocated buffers, every status checked)"
     )
     for k, v in res.items():
-        print(f"  {k:52s} {v:8.1f} us")
-    print(f"  linear solves per solve (DG currents changed): median {statistics.median(iters)}")
-    fmu.terminate()
-    fmu.freeInstance()
+        print(f"  {k:58s} {v:8.2f} us")
+    print(f"  linear solves per solve (DG currents changed): median {statistics.median(iters):g}")
+    check(d, raw["fmi2Terminate"](c), "fmi2Terminate")
+    d.free()
+
+    if args.replay:
+        replay(args, path, h)
     return 0
+
+
+def replay(args, path, h: float) -> None:
+    """Feed a recorded run's Network inputs to a fresh instance and time every step."""
+    t_rec = time.perf_counter()
+    start, events, times, cur = recorded_inputs()
+    t_rec = time.perf_counter() - t_rec
+    d = Driver(path)
+    if not d.ok:
+        raise FmiError(f"fmi2Instantiate failed: {d.messages}")
+    check(d, d.init(start), "initialization")
+    raw, c = d.raw, d.c
+    names = list(cur)
+    in_vr = (ctypes.c_uint * len(names))(*[d.vr[x] for x in names])
+    out_names = [v.name for v in d.md.modelVariables if v.causality == "output" and v.type == "Real"]
+    out_vr = (ctypes.c_uint * len(out_names))(*[d.vr[x] for x in out_names])
+    out = (ctypes.c_double * len(out_names))()
+    rows = np.column_stack([cur[x] for x in names])
+    bufs = [(ctypes.c_double * len(names))(*row) for row in rows]
+    it_vr = (ctypes.c_uint * 2)(d.vr["n_iter"], d.vr["n_factor"])
+    it = (ctypes.c_int * 2)()
+    set_real, get_real, do_step = raw["fmi2SetReal"], raw["fmi2GetReal"], raw["fmi2DoStep"]
+    set_bool, get_int = raw["fmi2SetBoolean"], raw["fmi2GetInteger"]
+    sw = {}
+    for te, var, val in events:
+        sw.setdefault(int(round(te / h)), []).append(((ctypes.c_uint * 1)(d.vr[var]), val))
+    same_buf = bufs[0]
+
+    def overhead_call():
+        check(d, set_real(c, in_vr, len(names), same_buf), "fmi2SetReal")
+        check(d, get_real(c, out_vr, len(out_names), out), "fmi2GetReal")
+
+    cost, n_iter, n_fac = [], [], []
+    t = float(times[0])
+    for k in range(len(times)):
+        t0 = time.perf_counter_ns()
+        for vr, val in sw.get(k, ()):
+            check(d, set_bool(c, vr, 1, (ctypes.c_int * 1)(int(val))), "fmi2SetBoolean")
+        check(d, set_real(c, in_vr, len(names), bufs[k]), f"fmi2SetReal at t = {t:.6f}")
+        check(d, get_real(c, out_vr, len(out_names), out), f"fmi2GetReal at t = {t:.6f}")
+        t1 = time.perf_counter_ns()
+        check(d, get_int(c, it_vr, 2, it), "fmi2GetInteger")
+        n_iter.append(it[0])
+        n_fac.append(it[1])
+        if k + 1 < len(times):
+            check(d, do_step(c, t, h, 1), f"fmi2DoStep at t = {t:.6f}")
+            t = float(times[k + 1])
+        cost.append(t1 - t0)
+    same_buf = bufs[-1]
+    overhead = _median_us(lambda k: overhead_call(), args.n)
+    check(d, raw["fmi2Terminate"](c), "fmi2Terminate")
+    d.free()
+    cost_us = np.array(cost) / 1e3 - overhead
+    n_iter = np.array(n_iter)
+    print(
+        f"replay: {len(times)} steps of h = {h * 1e3:g} ms, single-event window (TSW4 closes at "
+        f"{T_OP:g} s), case 2 (recorded by the master in {t_rec:.1f} s)"
+    )
+    print(f"  call overhead (same inputs, outputs read)                  {overhead:8.2f} us")
+    print(
+        f"  solve only per step: median {np.median(cost_us):.2f} us, mean {np.mean(cost_us):.2f} "
+        f"us, p90 {np.percentile(cost_us, 90):.2f} us, max {np.max(cost_us):.1f} us"
+    )
+    print(
+        f"  linear solves per step: median {np.median(n_iter):g}, mean {np.mean(n_iter):.2f}, "
+        f"max {np.max(n_iter)}; factorizations in the run: {int(np.sum(n_fac))}"
+    )
 
 
 if __name__ == "__main__":

@@ -12,11 +12,25 @@
  * load and the PV injection become the constant admittance that draws their power at V_lo.
  * A de-energized node (no path of conducting branches to a DG node) has V = 0.
  *
- * The equations are solved in real form (2 unknowns per node, dense) by Newton's method with
- * a chord variant: the last LU factorization of the Jacobian is reused (also across solves)
- * while each step cuts the mismatch by 100x or more; a step that cuts it less renews the
- * factorization at the new point, a step that does not reduce it is redone with a new one,
- * and a fresh Newton step that does not reduce it is shortened (backtracking).
+ * Sparse solve.  The Jacobian of the real form (2 unknowns per node) has the sparsity of Y:
+ * one 2 x 2 block per node and per branch.  At instantiation the nodes are put in a
+ * minimum-degree order of the graph of every in-service branch (on a radial feeder: leaves
+ * first, no fill; each loop adds a little) and the LU factorization is planned once for
+ * that pattern (its fill and the list of block updates), so that a factorization of any
+ * topology is one pass over a fixed list and a solve two passes over the factors: the cost
+ * grows linearly with the number of nodes on a feeder with few loops.  A branch that does
+ * not conduct is a zero block of the pattern, a de-energized node an identity row.  Pivots
+ * are the 2 x 2 diagonal blocks (no row exchanges: the diagonal of an admittance matrix
+ * dominates its rows in practice); a pivot block whose smaller singular value is below
+ * 1e-13 of the largest matrix entry is reported as a singular island.
+ *
+ * Newton's method with a chord variant: the last LU factorization of the Jacobian is reused
+ * (also across solves: Y, the Norton admittances and the loads' constant-impedance part
+ * change only at switch operations and parameter changes, the rest of the Jacobian with the
+ * voltages) while each step cuts the mismatch by 100x or more; a step that cuts it less
+ * renews the factorization at the new point, a step that does not reduce it is redone with
+ * a new one, and a fresh Newton step that does not reduce it is shortened (backtracking).
+ * Warm start: the last solution.
  */
 #include <math.h>
 #include <stdio.h>
@@ -31,11 +45,25 @@
 typedef struct {
     NetData d;
     char path[1024];
-    int n, m;       /* nodes, unknowns (2n) */
-    double *Y;      /* m x m, row-major: real form of the bus admittance matrix */
-    double *J;      /* m x m: LU factors of the Jacobian */
-    int *piv;       /* m */
-    double *x, *F, *dx, *xt, *Ft; /* m */
+    int n, nb; /* nodes, branches */
+    /* Y: the complex bus admittance matrix in natural order, CSR over the pattern of every
+     * in-service branch (entries of branches that do not conduct are 0) */
+    int *y_start, *y_col; /* n + 1, ny: row i is the diagonal, then ascending columns */
+    double *y_val;        /* 2 ny: g, b of each entry */
+    int *y_diag;          /* n: the diagonal entry of row i (its first) */
+    int *br_pos;          /* 4 per branch: entries (f,f), (t,t), (f,t), (t,f); -1 out of service */
+    int *y2lu;            /* ny: the LU entry of each Y entry */
+    /* LU factors of the real-form Jacobian, 2 x 2 blocks (row-major) in the fill-reducing
+     * order: row p is node perm[p]; CSR over the filled pattern, columns ascending */
+    int *perm, *pos;                /* n, n */
+    int *l_start, *l_col, *l_diag;  /* n + 1, nl, n */
+    double *lu;                     /* 4 nl: L (unit diagonal, not stored) and U */
+    double *dinv;                   /* 4 n: inverse of each pivot block */
+    int *upd_start, *upd;           /* per L entry e: update pairs upd[2u] -= L_e * upd[2u+1] */
+    int nl, nupd;
+    double *work;                 /* the allocation of the vectors below */
+    double *x, *F, *dx, *xt, *Ft, *w; /* 2n each (x, F and xt, Ft swap places) */
+    double *x_fac;                /* 2n: the point of the factorization */
     double *gs, *bs;              /* series admittance of each branch */
     int *closed;                  /* per branch: conducts */
     int *closed_y;                /* the closed[] that Y was built for */
@@ -44,11 +72,237 @@ typedef struct {
     int *adj_start, *adj;         /* per node: its branches (CSR) */
     double *ap2, *ap1, *ap0, *aq2, *aq1, *aq0; /* per node: aggregated load coefficients */
     double *ppv;                  /* per node: PV injection */
+    double *gp_lo, *gq_lo;        /* per node: the load's constant admittance below V_lo */
+    int *has_load;                /* per node: a load or a PV site (nonzero coefficients) */
+    double *inj;                  /* per node: sum of the DG Norton currents (2 per node) */
     double gn_y[DIM_N_DG], bn_y[DIM_N_DG];
+    double y_scale; /* largest |g|, |b| of Y's entries */
+    int y_topo;     /* Y was built for the present topology (closed[]) */
     int y_valid, j_valid;
+    /* caches of the last solve (valid flags are cleared when what they depend on changes):
+     * the topology of sw_topo, the load coefficients of load_key, and the mismatch f_last at
+     * x_last for the currents i_last (so that the next solve from x_last starts from
+     * f_last - dI instead of evaluating it again) */
+    int topo_valid, n_live, sw_topo[DIM_N_SW];
+    int loads_valid;
+    double load_key[2 + DIM_N_PV];
+    int f_valid;
+    double *f_last, *x_last;
+    double i_last[2 * DIM_N_DG];
 } Net;
 
 #define NET ((Net *)comp->res)
+
+/* ------------------------------------------------------------ the sparse plan */
+
+typedef struct {
+    int *v;
+    int n, cap;
+} IntList;
+
+static int list_add(ModelInstance *comp, IntList *l, int x) {
+    if (l->n == l->cap) {
+        const int cap = l->cap ? 2 * l->cap : 4;
+        int *p = (int *)model_calloc(comp, (size_t)cap, sizeof(int));
+        if (!p) return -1;
+        if (l->n) memcpy(p, l->v, (size_t)l->n * sizeof(int));
+        model_freemem(comp, l->v);
+        l->v = p;
+        l->cap = cap;
+    }
+    l->v[l->n++] = x;
+    return 0;
+}
+
+static void list_remove(IntList *l, int x) {
+    int k;
+    for (k = 0; k < l->n; k++) {
+        if (l->v[k] == x) {
+            l->v[k] = l->v[--l->n];
+            return;
+        }
+    }
+}
+
+static int cmp_int(const void *a, const void *b) {
+    const int x = *(const int *)a, y = *(const int *)b;
+    return (x > y) - (x < y);
+}
+
+/* Minimum-degree order of the graph of every in-service branch, the filled pattern of the
+ * LU factors in that order, the update list of the numeric factorization, and Y's pattern.
+ * Returns 0, or nonzero (logged) when out of memory. */
+static int plan(ModelInstance *comp) {
+    Net *net = NET;
+    const NetData *d = &net->d;
+    const int n = net->n, nb = net->nb;
+    IntList *g = NULL, *u = NULL; /* elimination graph; U pattern (nodes) of each node */
+    int *mark = NULL, *done = NULL, *map = NULL;
+    int i, k, p, e, st = -1, stamp = 0;
+
+    g = (IntList *)model_calloc(comp, (size_t)n, sizeof *g);
+    u = (IntList *)model_calloc(comp, (size_t)n, sizeof *u);
+    mark = (int *)model_calloc(comp, (size_t)n * 3, sizeof(int));
+    if (!g || !u || !mark) goto out;
+    done = mark + n;
+    map = mark + 2 * n;
+    for (i = 0; i < n; i++) mark[i] = -1;
+    /* the graph: one edge per in-service branch (parallel branches once) */
+    for (k = 0; k < nb; k++) {
+        const NetBranch *b = &d->branch[k];
+        int a;
+        if (!b->in_service) continue;
+        for (a = 0; a < g[b->from].n && g[b->from].v[a] != b->to; a++) {
+        }
+        if (a < g[b->from].n) continue;
+        if (list_add(comp, &g[b->from], b->to) || list_add(comp, &g[b->to], b->from)) goto out;
+    }
+    /* Y's pattern: the diagonal first, then the graph's edges, columns ascending */
+    net->y_start[0] = 0;
+    for (i = 0; i < n; i++) net->y_start[i + 1] = net->y_start[i] + 1 + g[i].n;
+    net->y_col = (int *)model_calloc(comp, (size_t)net->y_start[n], sizeof(int));
+    net->y_val = (double *)model_calloc(comp, 2 * (size_t)net->y_start[n], sizeof(double));
+    net->y2lu = (int *)model_calloc(comp, (size_t)net->y_start[n], sizeof(int));
+    if (!net->y_col || !net->y_val || !net->y2lu) goto out;
+    for (i = 0; i < n; i++) {
+        int *c = net->y_col + net->y_start[i];
+        c[0] = i;
+        if (g[i].n) memcpy(c + 1, g[i].v, (size_t)g[i].n * sizeof(int));
+        qsort(c + 1, (size_t)g[i].n, sizeof(int), cmp_int);
+        net->y_diag[i] = net->y_start[i];
+    }
+    for (k = 0; k < nb; k++) {
+        const NetBranch *b = &d->branch[k];
+        int *bp = net->br_pos + 4 * k;
+        bp[0] = bp[1] = bp[2] = bp[3] = -1;
+        if (!b->in_service) continue;
+        bp[0] = net->y_diag[b->from];
+        bp[1] = net->y_diag[b->to];
+        for (e = net->y_start[b->from]; e < net->y_start[b->from + 1]; e++)
+            if (net->y_col[e] == b->to) bp[2] = e;
+        for (e = net->y_start[b->to]; e < net->y_start[b->to + 1]; e++)
+            if (net->y_col[e] == b->from) bp[3] = e;
+    }
+    /* minimum degree (ties: the lowest index); eliminating a node joins its neighbours */
+    for (p = 0; p < n; p++) {
+        int best = -1, a, c;
+        for (i = 0; i < n; i++)
+            if (!done[i] && (best < 0 || g[i].n < g[best].n)) best = i;
+        done[best] = 1;
+        net->perm[p] = best;
+        net->pos[best] = p;
+        u[best] = g[best]; /* its neighbours now: the U pattern of its row */
+        g[best].v = NULL;
+        g[best].n = g[best].cap = 0;
+        for (a = 0; a < u[best].n; a++) {
+            IntList *ga = &g[u[best].v[a]];
+            stamp++;
+            list_remove(ga, best);
+            for (c = 0; c < ga->n; c++) mark[ga->v[c]] = stamp;
+            mark[u[best].v[a]] = stamp;
+            for (c = 0; c < u[best].n; c++) {
+                const int j = u[best].v[c];
+                if (mark[j] != stamp) {
+                    if (list_add(comp, ga, j)) goto out;
+                    mark[j] = stamp;
+                }
+            }
+        }
+    }
+    /* the filled pattern by rows (positions): L columns ascending, the diagonal, U columns */
+    for (p = 0; p <= n; p++) net->l_start[p] = 0;
+    for (p = 0; p < n; p++) {
+        const IntList *up = &u[net->perm[p]];
+        int a;
+        net->l_start[p + 1] += 1 + up->n; /* diagonal and U of row p */
+        for (a = 0; a < up->n; a++) net->l_start[net->pos[up->v[a]] + 1]++; /* L by symmetry */
+    }
+    for (p = 0; p < n; p++) net->l_start[p + 1] += net->l_start[p];
+    net->nl = net->l_start[n];
+    net->l_col = (int *)model_calloc(comp, (size_t)net->nl, sizeof(int));
+    net->lu = (double *)model_calloc(comp, 4 * (size_t)net->nl, sizeof(double));
+    net->upd_start = (int *)model_calloc(comp, (size_t)net->nl + 1, sizeof(int));
+    if (!net->l_col || !net->lu || !net->upd_start) goto out;
+    {
+        int *fill = map; /* next free entry per row */
+        for (p = 0; p < n; p++) fill[p] = net->l_start[p];
+        for (p = 0; p < n; p++) { /* rows in order: the L entries of later rows ascend */
+            const IntList *up = &u[net->perm[p]];
+            int a;
+            for (a = 0; a < up->n; a++) net->l_col[fill[net->pos[up->v[a]]]++] = p;
+        }
+        for (p = 0; p < n; p++) {
+            const IntList *up = &u[net->perm[p]];
+            int a, e0;
+            net->l_diag[p] = fill[p];
+            net->l_col[fill[p]++] = p;
+            e0 = fill[p];
+            for (a = 0; a < up->n; a++) net->l_col[fill[p]++] = net->pos[up->v[a]];
+            qsort(net->l_col + e0, (size_t)up->n, sizeof(int), cmp_int);
+        }
+    }
+    /* the update list: for L entry e = (p, q), every U entry r = (q, c) of row q updates the
+     * entry (p, c) of row p (it exists: eliminating q joined its later neighbours) */
+    for (i = 0; i < n; i++) map[i] = -1;
+    for (k = 0; k < 2; k++) { /* count, then fill */
+        int nu = 0;
+        for (p = 0; p < n; p++) {
+            for (e = net->l_start[p]; e < net->l_start[p + 1]; e++) map[net->l_col[e]] = e;
+            for (e = net->l_start[p]; e < net->l_diag[p]; e++) {
+                const int q = net->l_col[e];
+                int r;
+                if (k) net->upd_start[e] = nu;
+                for (r = net->l_diag[q] + 1; r < net->l_start[q + 1]; r++) {
+                    const int dest = map[net->l_col[r]];
+                    if (dest < 0) {
+                        log_error(comp, "Network: internal error: the fill pattern misses "
+                                        "entry (%d, %d)", p, net->l_col[r]);
+                        st = -2;
+                        goto out;
+                    }
+                    if (k) {
+                        net->upd[2 * nu] = dest;
+                        net->upd[2 * nu + 1] = r;
+                    }
+                    nu++;
+                }
+                if (k) net->upd_start[e + 1] = nu;
+            }
+            for (e = net->l_start[p]; e < net->l_start[p + 1]; e++) map[net->l_col[e]] = -1;
+        }
+        if (!k) {
+            net->nupd = nu;
+            net->upd = (int *)model_calloc(comp, 2 * (size_t)nu + 2, sizeof(int));
+            if (!net->upd) goto out;
+        }
+    }
+    /* each Y entry's place in the factors */
+    for (i = 0; i < n; i++) {
+        const int pr = net->pos[i];
+        for (e = net->l_start[pr]; e < net->l_start[pr + 1]; e++) map[net->l_col[e]] = e;
+        for (e = net->y_start[i]; e < net->y_start[i + 1]; e++) {
+            net->y2lu[e] = map[net->pos[net->y_col[e]]];
+            if (net->y2lu[e] < 0) {
+                log_error(comp, "Network: internal error: Y entry (%d, %d) outside the pattern", i,
+                          net->y_col[e]);
+                st = -2;
+                goto out;
+            }
+        }
+        for (e = net->l_start[pr]; e < net->l_start[pr + 1]; e++) map[net->l_col[e]] = -1;
+    }
+    st = 0;
+out:
+    if (g)
+        for (i = 0; i < n; i++) model_freemem(comp, g[i].v);
+    if (u)
+        for (i = 0; i < n; i++) model_freemem(comp, u[i].v);
+    model_freemem(comp, g);
+    model_freemem(comp, u);
+    model_freemem(comp, mark);
+    if (st == -1) log_error(comp, "Network: out of memory for a network of %d nodes", n);
+    return st;
+}
 
 /* ------------------------------------------------------------ instantiate */
 
@@ -56,7 +310,7 @@ fmi2Status model_instantiate(ModelInstance *comp) {
     char err[MSG];
     Net *net;
     NetExpect ex;
-    int k, n, m, nb;
+    int k, n, nb;
     net = (Net *)model_calloc(comp, 1, sizeof *net);
     if (!net) {
         log_error(comp, "Network: out of memory");
@@ -79,37 +333,50 @@ fmi2Status model_instantiate(ModelInstance *comp) {
         return fmi2Error;
     }
     n = net->n = net->d.n_node;
-    m = net->m = 2 * n;
-    nb = net->d.n_branch;
-    net->Y = (double *)model_calloc(comp, (size_t)m * (size_t)m, sizeof(double));
-    net->J = (double *)model_calloc(comp, (size_t)m * (size_t)m, sizeof(double));
-    net->piv = (int *)model_calloc(comp, (size_t)m, sizeof(int));
-    net->x = (double *)model_calloc(comp, (size_t)m * 5, sizeof(double));
+    nb = net->nb = net->d.n_branch;
+    net->work = (double *)model_calloc(comp, (size_t)n * 24, sizeof(double));
+    net->x = net->work;
     net->gs = (double *)model_calloc(comp, (size_t)nb * 2, sizeof(double));
     net->closed = (int *)model_calloc(comp, (size_t)nb * 2, sizeof(int));
-    net->live = (int *)model_calloc(comp, (size_t)n * 2, sizeof(int));
+    net->live = (int *)model_calloc(comp, (size_t)n * 3, sizeof(int));
     net->adj_start = (int *)model_calloc(comp, (size_t)n + 1, sizeof(int));
     net->adj = (int *)model_calloc(comp, (size_t)nb * 2, sizeof(int));
-    net->ap2 = (double *)model_calloc(comp, (size_t)n * 7, sizeof(double));
-    if (!net->Y || !net->J || !net->piv || !net->x || !net->gs || !net->closed || !net->live ||
-        !net->adj_start || !net->adj || !net->ap2) {
+    net->ap2 = (double *)model_calloc(comp, (size_t)n * 9, sizeof(double));
+    net->y_start = (int *)model_calloc(comp, 2 * (size_t)n + 1, sizeof(int));
+    net->br_pos = (int *)model_calloc(comp, 4 * (size_t)nb + 1, sizeof(int));
+    net->perm = (int *)model_calloc(comp, 2 * (size_t)n, sizeof(int));
+    net->l_start = (int *)model_calloc(comp, 2 * (size_t)n + 1, sizeof(int));
+    if (!net->work || !net->gs || !net->closed || !net->live || !net->adj_start || !net->adj ||
+        !net->ap2 || !net->y_start || !net->br_pos || !net->perm || !net->l_start) {
         log_error(comp, "Network: out of memory for a network of %d nodes", n);
         model_free(comp);
         return fmi2Error;
     }
-    net->F = net->x + m;
-    net->dx = net->x + 2 * m;
-    net->xt = net->x + 3 * m;
-    net->Ft = net->x + 4 * m;
+    net->F = net->x + 2 * n;
+    net->dx = net->x + 4 * n;
+    net->xt = net->x + 6 * n;
+    net->Ft = net->x + 8 * n;
+    net->w = net->x + 10 * n;
+    net->dinv = net->x + 12 * n;
+    net->inj = net->x + 16 * n;
+    net->f_last = net->x + 18 * n;
+    net->x_last = net->x + 20 * n;
+    net->x_fac = net->x + 22 * n;
     net->bs = net->gs + nb;
     net->closed_y = net->closed + nb;
     net->queue = net->live + n;
+    net->has_load = net->live + 2 * n;
     net->ap1 = net->ap2 + n;
     net->ap0 = net->ap2 + 2 * n;
     net->aq2 = net->ap2 + 3 * n;
     net->aq1 = net->ap2 + 4 * n;
     net->aq0 = net->ap2 + 5 * n;
     net->ppv = net->ap2 + 6 * n;
+    net->gp_lo = net->ap2 + 7 * n;
+    net->gq_lo = net->ap2 + 8 * n;
+    net->y_diag = net->y_start + n + 1;
+    net->pos = net->perm + n;
+    net->l_diag = net->l_start + n + 1;
     for (k = 0; k < nb; k++) {
         const NetBranch *b = &net->d.branch[k];
         const double z2 = b->r * b->r + b->x * b->x;
@@ -133,6 +400,10 @@ fmi2Status model_instantiate(ModelInstance *comp) {
             net->adj[fill[net->d.branch[k].to]++] = k;
         }
     }
+    if (plan(comp) != 0) {
+        model_free(comp);
+        return fmi2Error;
+    }
     return fmi2OK;
 }
 
@@ -140,16 +411,24 @@ void model_free(ModelInstance *comp) {
     Net *net = NET;
     if (!net) return;
     net_release(&net->d);
-    model_freemem(comp, net->Y);
-    model_freemem(comp, net->J);
-    model_freemem(comp, net->piv);
-    model_freemem(comp, net->x);
+    model_freemem(comp, net->work);
     model_freemem(comp, net->gs);
     model_freemem(comp, net->closed);
     model_freemem(comp, net->live);
     model_freemem(comp, net->adj_start);
     model_freemem(comp, net->adj);
     model_freemem(comp, net->ap2);
+    model_freemem(comp, net->y_start);
+    model_freemem(comp, net->y_col);
+    model_freemem(comp, net->y_val);
+    model_freemem(comp, net->y2lu);
+    model_freemem(comp, net->br_pos);
+    model_freemem(comp, net->perm);
+    model_freemem(comp, net->l_start);
+    model_freemem(comp, net->l_col);
+    model_freemem(comp, net->lu);
+    model_freemem(comp, net->upd_start);
+    model_freemem(comp, net->upd);
     model_freemem(comp, net);
     comp->res = NULL;
 }
@@ -211,204 +490,285 @@ static int topology(ModelInstance *comp) {
     return tail;
 }
 
-static void add_y(Net *net, int i, int j, double g, double b) {
-    double *Y = net->Y;
-    const int m = net->m;
-    Y[(2 * i) * m + 2 * j] += g;
-    Y[(2 * i) * m + 2 * j + 1] -= b;
-    Y[(2 * i + 1) * m + 2 * j] += b;
-    Y[(2 * i + 1) * m + 2 * j + 1] += g;
+static void add_y(Net *net, int e, double g, double b) {
+    net->y_val[2 * e] += g;
+    net->y_val[2 * e + 1] += b;
 }
 
-/* (Re)build Y when the conducting branches or the Norton admittances changed. */
-static void build_y(ModelInstance *comp) {
+/* (Re)build Y when the conducting branches or the Norton admittances changed; 1 if it did. */
+static int build_y(ModelInstance *comp) {
     Net *net = NET;
     const NetData *d = &net->d;
     int k, same = net->y_valid;
-    for (k = 0; same && k < d->n_branch; k++) same = net->closed[k] == net->closed_y[k];
+    for (k = 0; same && !net->y_topo && k < d->n_branch; k++)
+        same = net->closed[k] == net->closed_y[k];
     for (k = 0; same && k < DIM_N_DG; k++)
         same = RA(G_N, k) == net->gn_y[k] && RA(B_N, k) == net->bn_y[k];
-    if (same) return;
-    memset(net->Y, 0, (size_t)net->m * (size_t)net->m * sizeof(double));
+    if (same) return 0;
+    memset(net->y_val, 0, 2 * (size_t)net->y_start[net->n] * sizeof(double));
     for (k = 0; k < d->n_branch; k++) {
         const NetBranch *b = &d->branch[k];
+        const int *bp = net->br_pos + 4 * k;
         net->closed_y[k] = net->closed[k];
         if (!net->closed[k]) continue;
-        add_y(net, b->from, b->from, net->gs[k], net->bs[k] + 0.5 * b->b);
-        add_y(net, b->to, b->to, net->gs[k], net->bs[k] + 0.5 * b->b);
-        add_y(net, b->from, b->to, -net->gs[k], -net->bs[k]);
-        add_y(net, b->to, b->from, -net->gs[k], -net->bs[k]);
+        add_y(net, bp[0], net->gs[k], net->bs[k] + 0.5 * b->b);
+        add_y(net, bp[1], net->gs[k], net->bs[k] + 0.5 * b->b);
+        add_y(net, bp[2], -net->gs[k], -net->bs[k]);
+        add_y(net, bp[3], -net->gs[k], -net->bs[k]);
     }
     for (k = 0; k < DIM_N_DG; k++) {
-        add_y(net, d->dg[k].node, d->dg[k].node, RA(G_N, k), RA(B_N, k));
+        add_y(net, net->y_diag[d->dg[k].node], RA(G_N, k), RA(B_N, k));
         net->gn_y[k] = RA(G_N, k);
         net->bn_y[k] = RA(B_N, k);
     }
+    net->y_topo = 1;
+    net->y_scale = 0.0;
+    for (k = 0; k < 2 * net->y_start[net->n]; k++)
+        if (fabs(net->y_val[k]) > net->y_scale) net->y_scale = fabs(net->y_val[k]);
     net->y_valid = 1;
     net->j_valid = 0;
+    return 1;
 }
 
 /* Load (minus PV) at one node as a voltage-dependent admittance: I = (gp - j gq) V, with
- * gp = P(m)/m^2, gq = Q(m)/m^2 and their derivatives by m. */
-static void load_adm(const Net *net, int i, double m, double vlo, double *gp, double *gq,
+ * gp = P(m)/m^2, gq = Q(m)/m^2 and their derivatives by m (m = |V|, m2 = m^2). */
+static void load_adm(const Net *net, int i, double m2, double vlo, double *gp, double *gq,
                      double *dgp, double *dgq) {
-    if (m >= vlo) {
-        const double r = 1.0 / m;
+    if (m2 >= vlo * vlo) {
+        const double r = 1.0 / sqrt(m2);
         *gp = net->ap2[i] + (net->ap1[i] + net->ap0[i] * r) * r;
         *gq = net->aq2[i] + (net->aq1[i] + net->aq0[i] * r) * r;
         *dgp = -(net->ap1[i] + 2.0 * net->ap0[i] * r) * r * r;
         *dgq = -(net->aq1[i] + 2.0 * net->aq0[i] * r) * r * r;
     } else {
-        const double r = 1.0 / vlo;
-        *gp = net->ap2[i] + (net->ap1[i] + net->ap0[i] * r) * r;
-        *gq = net->aq2[i] + (net->aq1[i] + net->aq0[i] * r) * r;
+        *gp = net->gp_lo[i];
+        *gq = net->gq_lo[i];
         *dgp = *dgq = 0.0;
     }
 }
 
 /* Mismatch F(x) at energized nodes (F = x at de-energized ones); returns ||F||_2^2 and the
- * largest |F| component in *fmax (at node *imax). */
-static double residual(ModelInstance *comp, const double *x, double *F, double *fmax, int *imax) {
+ * largest |F| component in *fmax (NaN if F has one).  The DG currents are in net->inj. */
+static double residual(ModelInstance *comp, const double *x, double *F, double *fmax) {
     Net *net = NET;
-    const int m = net->m;
-    const double vlo = R(V_lo);
-    double s2 = 0.0;
-    int i, j, k;
-    *fmax = 0.0;
-    *imax = 0;
+    const int *ys = net->y_start, *yc = net->y_col, *live = net->live, *has = net->has_load;
+    const double *yv = net->y_val, *inj = net->inj;
+    const double vlo = R(V_lo), vlo2 = vlo * vlo;
+    double s2 = 0.0, big = 0.0;
+    int i, e;
     for (i = 0; i < net->n; i++) {
-        double fr, fi;
-        if (!net->live[i]) {
-            fr = x[2 * i];
-            fi = x[2 * i + 1];
+        const double vr = x[2 * i], vi = x[2 * i + 1];
+        double fr, fi, a;
+        if (!live[i]) {
+            fr = vr;
+            fi = vi;
         } else {
-            const double *yr = net->Y + (size_t)(2 * i) * (size_t)m;
-            const double *yi = yr + m;
-            const double vr = x[2 * i], vi = x[2 * i + 1];
-            double gp, gq, dgp, dgq;
-            fr = fi = 0.0;
-            for (j = 0; j < m; j++) {
-                fr += yr[j] * x[j];
-                fi += yi[j] * x[j];
+            /* the diagonal entry plus the load's admittance (gp - j gq), then the others */
+            double g = yv[2 * ys[i]], b = yv[2 * ys[i] + 1];
+            if (has[i]) {
+                const double m2 = vr * vr + vi * vi;
+                if (m2 >= vlo2) {
+                    const double r = 1.0 / sqrt(m2);
+                    g += net->ap2[i] + (net->ap1[i] + net->ap0[i] * r) * r;
+                    b -= net->aq2[i] + (net->aq1[i] + net->aq0[i] * r) * r;
+                } else {
+                    g += net->gp_lo[i];
+                    b -= net->gq_lo[i];
+                }
             }
-            load_adm(net, i, sqrt(vr * vr + vi * vi), vlo, &gp, &gq, &dgp, &dgq);
-            fr += gp * vr + gq * vi;
-            fi += gp * vi - gq * vr;
+            fr = g * vr - b * vi - inj[2 * i];
+            fi = b * vr + g * vi - inj[2 * i + 1];
+            for (e = ys[i] + 1; e < ys[i + 1]; e++) {
+                const double ge = yv[2 * e], be = yv[2 * e + 1];
+                const double ur = x[2 * yc[e]], ui = x[2 * yc[e] + 1];
+                fr += ge * ur - be * ui;
+                fi += be * ur + ge * ui;
+            }
         }
         F[2 * i] = fr;
         F[2 * i + 1] = fi;
+        s2 += fr * fr + fi * fi;
+        a = fabs(fr) > fabs(fi) ? fabs(fr) : fabs(fi);
+        big = a > big ? a : big;
     }
-    for (k = 0; k < DIM_N_DG; k++) {
-        const int i2 = 2 * NET->d.dg[k].node;
-        if (net->live[i2 / 2]) {
-            F[i2] -= RA(I_re, k);
-            F[i2 + 1] -= RA(I_im, k);
-        }
-    }
-    for (j = 0; j < m; j++) {
-        const double a = fabs(F[j]);
-        s2 += F[j] * F[j];
-        if (a > *fmax || !(a == a)) {
-            *fmax = a;
-            *imax = j / 2;
-        }
-    }
+    *fmax = s2 == s2 ? big : s2;
     return s2;
 }
 
-/* Jacobian at x into J, LU-factorized with partial pivoting.  Returns -1 (node in *bad) if
- * it is singular. */
+/* Squared norm and largest component (NaN if F has one) of a known mismatch F. */
+static double norms(const Net *net, const double *F, double *fmax) {
+    double s2 = 0.0, big = 0.0;
+    int i;
+    for (i = 0; i < net->n; i++) {
+        const double fr = F[2 * i], fi = F[2 * i + 1];
+        const double a = fabs(fr) > fabs(fi) ? fabs(fr) : fabs(fi);
+        s2 += fr * fr + fi * fi;
+        big = a > big ? a : big;
+    }
+    *fmax = s2 == s2 ? big : s2;
+    return s2;
+}
+
+/* The node of the largest (or a non-finite) mismatch component, for messages. */
+static int worst_node(const Net *net, const double *F) {
+    double big = -1.0;
+    int k, at = 0;
+    for (k = 0; k < 2 * net->n; k++) {
+        const double a = fabs(F[k]);
+        if (a > big || a != a) {
+            big = a == a ? a : HUGE_VAL;
+            at = k / 2;
+        }
+    }
+    return at;
+}
+
+/* 2 x 2 blocks, row-major: c -= a b */
+static void blk_mulsub(double *c, const double *a, const double *b) {
+    c[0] -= a[0] * b[0] + a[1] * b[2];
+    c[1] -= a[0] * b[1] + a[1] * b[3];
+    c[2] -= a[2] * b[0] + a[3] * b[2];
+    c[3] -= a[2] * b[1] + a[3] * b[3];
+}
+
+/* Jacobian at x into the block LU factors.  Returns -1 (node in *bad) if a pivot block is
+ * singular. */
 static int factor(ModelInstance *comp, const double *x, int *bad) {
     Net *net = NET;
-    const int m = net->m;
+    const int n = net->n;
     const double vlo = R(V_lo);
-    double *J = net->J;
+    double *lu = net->lu;
     double scale = 0.0;
-    int i, j, k;
-    memcpy(J, net->Y, (size_t)m * (size_t)m * sizeof(double));
-    for (i = 0; i < net->n; i++) {
-        double *r0 = J + (size_t)(2 * i) * (size_t)m, *r1 = r0 + m;
+    int i, p, e, k;
+    memset(lu, 0, 4 * (size_t)net->nl * sizeof(double));
+    memcpy(net->x_fac, x, 2 * (size_t)n * sizeof(double));
+    for (i = 0; i < n; i++) {
+        double *dg = lu + 4 * net->y2lu[net->y_diag[i]];
         if (!net->live[i]) {
-            memset(r0, 0, 2 * (size_t)m * sizeof(double));
-            r0[2 * i] = 1.0;
-            r1[2 * i + 1] = 1.0;
-        } else {
+            dg[0] = dg[3] = 1.0;
+            continue;
+        }
+        for (e = net->y_start[i]; e < net->y_start[i + 1]; e++) {
+            double *blk = lu + 4 * net->y2lu[e];
+            const double g = net->y_val[2 * e], b = net->y_val[2 * e + 1];
+            blk[0] = g;
+            blk[1] = -b;
+            blk[2] = b;
+            blk[3] = g;
+        }
+        if (net->has_load[i]) {
             const double vr = x[2 * i], vi = x[2 * i + 1];
             const double mag = sqrt(vr * vr + vi * vi);
             double gp, gq, dgp, dgq;
-            load_adm(net, i, mag, vlo, &gp, &gq, &dgp, &dgq);
-            r0[2 * i] += gp;
-            r0[2 * i + 1] += gq;
-            r1[2 * i] -= gq;
-            r1[2 * i + 1] += gp;
+            load_adm(net, i, vr * vr + vi * vi, vlo, &gp, &gq, &dgp, &dgq);
+            dg[0] += gp;
+            dg[1] += gq;
+            dg[2] -= gq;
+            dg[3] += gp;
             if (dgp != 0.0 || dgq != 0.0) {
                 const double ar = (dgp * vr + dgq * vi) / mag; /* d(I_re)/dm */
                 const double ai = (dgp * vi - dgq * vr) / mag; /* d(I_im)/dm */
-                r0[2 * i] += ar * vr;
-                r0[2 * i + 1] += ar * vi;
-                r1[2 * i] += ai * vr;
-                r1[2 * i + 1] += ai * vi;
+                dg[0] += ar * vr;
+                dg[1] += ar * vi;
+                dg[2] += ai * vr;
+                dg[3] += ai * vi;
             }
         }
     }
-    for (k = 0; k < m * m; k++)
-        if (fabs(J[k]) > scale) scale = fabs(J[k]);
-    for (k = 0; k < m; k++) {
-        int p = k;
-        double best = fabs(J[(size_t)k * m + k]);
-        for (i = k + 1; i < m; i++) {
-            const double a = fabs(J[(size_t)i * m + k]);
-            if (a > best) {
-                best = a;
-                p = i;
-            }
+    /* the largest entry: Y's, or a diagonal block's with the loads */
+    scale = net->y_scale;
+    for (i = 0; i < n; i++) {
+        const double *dg = lu + 4 * net->y2lu[net->y_diag[i]];
+        for (k = 0; k < 4; k++)
+            if (fabs(dg[k]) > scale) scale = fabs(dg[k]);
+    }
+    for (p = 0; p < n; p++) {
+        double *dv = net->dinv + 4 * p, *dg;
+        double det, fro;
+        for (e = net->l_start[p]; e < net->l_diag[p]; e++) {
+            double *l = lu + 4 * e;
+            const double *di = net->dinv + 4 * net->l_col[e];
+            const double l0 = l[0] * di[0] + l[1] * di[2], l1 = l[0] * di[1] + l[1] * di[3];
+            const double l2 = l[2] * di[0] + l[3] * di[2], l3 = l[2] * di[1] + l[3] * di[3];
+            int q;
+            l[0] = l0;
+            l[1] = l1;
+            l[2] = l2;
+            l[3] = l3;
+            for (q = net->upd_start[e]; q < net->upd_start[e + 1]; q++)
+                blk_mulsub(lu + 4 * net->upd[2 * q], l, lu + 4 * net->upd[2 * q + 1]);
         }
-        if (!(best > 1e-13 * scale)) {
-            *bad = k / 2;
+        dg = lu + 4 * net->l_diag[p];
+        det = dg[0] * dg[3] - dg[1] * dg[2];
+        fro = sqrt(dg[0] * dg[0] + dg[1] * dg[1] + dg[2] * dg[2] + dg[3] * dg[3]);
+        /* the smaller singular value det / s_max >= det / ||.||_F */
+        if (!(fabs(det) > 1e-13 * scale * fro)) {
+            *bad = net->perm[p];
             return -1;
         }
-        net->piv[k] = p;
-        if (p != k) {
-            double *ra = J + (size_t)k * m, *rb = J + (size_t)p * m;
-            for (j = 0; j < m; j++) {
-                const double t = ra[j];
-                ra[j] = rb[j];
-                rb[j] = t;
-            }
-        }
-        {
-            const double inv = 1.0 / J[(size_t)k * m + k];
-            const double *rk = J + (size_t)k * m;
-            for (i = k + 1; i < m; i++) {
-                double *ri = J + (size_t)i * m;
-                const double l = ri[k] * inv;
-                if (l == 0.0) continue;
-                ri[k] = l;
-                for (j = k + 1; j < m; j++) ri[j] -= l * rk[j];
-            }
-        }
+        dv[0] = dg[3] / det;
+        dv[1] = -dg[1] / det;
+        dv[2] = -dg[2] / det;
+        dv[3] = dg[0] / det;
     }
     return 0;
 }
 
-/* dx = -J^{-1} F with the stored factors. */
-static void lu_solve(const Net *net, const double *F, double *dx) {
-    const int m = net->m;
-    const double *J = net->J;
-    int i, j;
-    for (i = 0; i < m; i++) dx[i] = -F[i];
-    for (i = 0; i < m; i++) {
-        const int p = net->piv[i];
-        if (p != i) {
-            const double t = dx[i];
-            dx[i] = dx[p];
-            dx[p] = t;
-        }
-        for (j = 0; j < i; j++) dx[i] -= J[(size_t)i * m + j] * dx[j];
+/* dx = -J^{-1} F with the stored factors, of the Jacobian at x_fac, used at x.
+ *
+ * The mismatch is invariant under a rotation of every voltage by one angle (the loads draw
+ * I(e^{ja} V) = e^{ja} I(V)), so J(e^{ja} V) = R J(V) R^-1 with R the rotation by a at every
+ * node.  While the microgrid runs off f0 its voltages turn in the f0 frame; the factors are
+ * used in the frame turned by the angle a that best maps x_fac onto x (the angle of
+ * sum_i x_i conj(x_fac,i)): dx = -R J(x_fac)^-1 R^-1 F.  That keeps a factorization good for
+ * as long as the voltage magnitudes and relative angles hold, not only the absolute angle. */
+static void lu_solve(const Net *net, const double *x, const double *F, double *dx) {
+    const int n = net->n;
+    const double *lu = net->lu, *xf = net->x_fac;
+    double *w = net->w;
+    double cr = 0.0, ci = 0.0, c2;
+    int p, e, i;
+    for (i = 0; i < n; i++) { /* x conj(x_fac) */
+        cr += x[2 * i] * xf[2 * i] + x[2 * i + 1] * xf[2 * i + 1];
+        ci += x[2 * i + 1] * xf[2 * i] - x[2 * i] * xf[2 * i + 1];
     }
-    for (i = m - 1; i >= 0; i--) {
-        for (j = i + 1; j < m; j++) dx[i] -= J[(size_t)i * m + j] * dx[j];
-        dx[i] /= J[(size_t)i * m + i];
+    c2 = sqrt(cr * cr + ci * ci);
+    if (c2 > 1e-300 && isfinite(c2)) {
+        cr /= c2;
+        ci /= c2;
+    } else {
+        cr = 1.0;
+        ci = 0.0;
+    }
+    for (p = 0; p < n; p++) {
+        const int k = net->perm[p];
+        /* -R^-1 F: multiply by conj(c) */
+        double a = -(cr * F[2 * k] + ci * F[2 * k + 1]);
+        double b = -(cr * F[2 * k + 1] - ci * F[2 * k]);
+        for (e = net->l_start[p]; e < net->l_diag[p]; e++) {
+            const double *l = lu + 4 * e;
+            const double *y = w + 2 * net->l_col[e];
+            a -= l[0] * y[0] + l[1] * y[1];
+            b -= l[2] * y[0] + l[3] * y[1];
+        }
+        w[2 * p] = a;
+        w[2 * p + 1] = b;
+    }
+    for (p = n - 1; p >= 0; p--) {
+        const double *dv = net->dinv + 4 * p;
+        double a = w[2 * p], b = w[2 * p + 1];
+        const int k = net->perm[p];
+        for (e = net->l_diag[p] + 1; e < net->l_start[p + 1]; e++) {
+            const double *u = lu + 4 * e;
+            const double *y = w + 2 * net->l_col[e];
+            a -= u[0] * y[0] + u[1] * y[1];
+            b -= u[2] * y[0] + u[3] * y[1];
+        }
+        w[2 * p] = dv[0] * a + dv[1] * b;
+        w[2 * p + 1] = dv[2] * a + dv[3] * b;
+        /* R: multiply by c */
+        dx[2 * k] = cr * w[2 * p] - ci * w[2 * p + 1];
+        dx[2 * k + 1] = ci * w[2 * p] + cr * w[2 * p + 1];
     }
 }
 
@@ -417,8 +777,16 @@ static void lu_solve(const Net *net, const double *F, double *dx) {
 static void initial_guess(ModelInstance *comp, int n_live, int use_last) {
     Net *net = NET;
     const NetData *d = &net->d;
-    int q, k;
-    for (k = 0; k < net->m; k++) net->x[k] = 0.0;
+    int q, k, same = use_last && DATA.have_solution;
+    for (k = 0; same && k < DIM_N_SW; k++) same = DATA.key_int[k] == (BA(sw, k) ? 1 : 0);
+    if (same) { /* the last solution's topology: its voltages (0 where de-energized) */
+        for (k = 0; k < net->n; k++) {
+            net->x[2 * k] = DATA.v_re[k];
+            net->x[2 * k + 1] = DATA.v_im[k];
+        }
+        return;
+    }
+    for (k = 0; k < 2 * net->n; k++) net->x[k] = 0.0;
     for (q = 0; q < n_live; q++) {
         const int i = net->queue[q];
         double vr = 0.0, vi = 0.0;
@@ -490,22 +858,24 @@ static void make_key(ModelInstance *comp, double *key, int *key_int) {
     key_int[DIM_N_SW] = I(max_iter);
 }
 
-/* Newton/chord iteration from net->x.  Returns 0 when converged, 1 when the budget of linear
- * solves is used up, 2 when no step reduces the mismatch, 3 when the Jacobian is singular
- * (node in *bad). */
-static int newton(ModelInstance *comp, int budget, int *iter, int *nfac, double *fmax_out,
-                  int *imax_out, int *bad) {
+static void swap_xf(Net *net);
+
+/* Newton/chord iteration from net->x.  When have_f, net->F holds its mismatch already, with
+ * squared norm *s2_in and largest component *fmax_out.  Returns 0 when converged, 1 when
+ * the budget of linear solves is used up, 2 when no step reduces the mismatch, 3 when the
+ * Jacobian is singular (node in *bad).  *fmax_out: the largest mismatch at the end
+ * (net->F holds the mismatch at net->x). */
+static int newton(ModelInstance *comp, int budget, int have_f, double s2_in, int *iter,
+                  int *nfac, double *fmax_out, int *bad) {
     Net *net = NET;
-    const int m = net->m;
+    const int m = 2 * net->n;
     const double tol = R(tol);
-    int k, used = 0, fresh = 0, imax;
-    double s2, fmax;
-    s2 = residual(comp, net->x, net->F, &fmax, &imax);
-    *fmax_out = fmax;
-    *imax_out = imax;
-    while (!(fmax <= tol)) {
-        double s2t, fmaxt;
-        int imaxt;
+    int k, used = 0, fresh = 0;
+    double s2, fm = *fmax_out;
+    s2 = have_f ? s2_in : residual(comp, net->x, net->F, &fm);
+    *fmax_out = fm;
+    while (!(fm <= tol)) {
+        double s2t, fmt;
         if (used >= budget) return 1;
         if (!net->j_valid) {
             if (factor(comp, net->x, bad) != 0) return 3;
@@ -513,20 +883,18 @@ static int newton(ModelInstance *comp, int budget, int *iter, int *nfac, double 
             fresh = 1;
             (*nfac)++;
         }
-        lu_solve(net, net->F, net->dx);
+        lu_solve(net, net->x, net->F, net->dx);
         used++;
         (*iter)++;
         for (k = 0; k < m; k++) net->xt[k] = net->x[k] + net->dx[k];
-        s2t = residual(comp, net->xt, net->Ft, &fmaxt, &imaxt);
-        if (fmaxt <= tol || s2t < s2) {
+        s2t = residual(comp, net->xt, net->Ft, &fmt);
+        if (fmt <= tol || s2t < s2) {
             /* a reused (chord) Jacobian that cuts the mismatch by less than 100x is renewed
              * at the new point, so that the next solves reuse a good one */
-            if (!fresh && fmaxt > tol && s2t > 1e-4 * s2) net->j_valid = 0;
-            memcpy(net->x, net->xt, (size_t)m * sizeof(double));
-            memcpy(net->F, net->Ft, (size_t)m * sizeof(double));
+            if (!fresh && fmt > tol && s2t > 1e-4 * s2) net->j_valid = 0;
+            swap_xf(net);
             s2 = s2t;
-            fmax = fmaxt;
-            imax = imaxt;
+            fm = fmt;
             fresh = 0;
         } else if (!fresh) { /* the reused Jacobian is too far off: a new one at x */
             net->j_valid = 0;
@@ -535,23 +903,126 @@ static int newton(ModelInstance *comp, int budget, int *iter, int *nfac, double 
             int ls, ok = 0;
             for (ls = 0; ls < 30 && !ok; ls++, alpha *= 0.5) {
                 for (k = 0; k < m; k++) net->xt[k] = net->x[k] + alpha * net->dx[k];
-                s2t = residual(comp, net->xt, net->Ft, &fmaxt, &imaxt);
+                s2t = residual(comp, net->xt, net->Ft, &fmt);
                 ok = s2t < (1.0 - 1e-4 * alpha) * s2;
             }
             if (!ok) return 2;
-            memcpy(net->x, net->xt, (size_t)m * sizeof(double));
-            memcpy(net->F, net->Ft, (size_t)m * sizeof(double));
+            swap_xf(net);
             s2 = s2t;
-            fmax = fmaxt;
-            imax = imaxt;
+            fm = fmt;
             net->j_valid = 0;
         }
-        *fmax_out = fmax;
-        *imax_out = imax;
+        *fmax_out = fm;
     }
-    *fmax_out = fmax;
-    *imax_out = imax;
     return 0;
+}
+
+/* The trial point and its mismatch become the iterate. */
+static void swap_xf(Net *net) {
+    double *t = net->x;
+    net->x = net->xt;
+    net->xt = t;
+    t = net->F;
+    net->F = net->Ft;
+    net->Ft = t;
+}
+
+/* Topology, Y and the load coefficients, rebuilt only when what they depend on changed;
+ * the DG currents per node.  Clears f_valid when the mismatch function changed. */
+static void prepare(ModelInstance *comp) {
+    Net *net = NET;
+    const NetData *d = &net->d;
+    int k, i;
+    for (k = 0; net->topo_valid && k < DIM_N_SW; k++)
+        if ((BA(sw, k) != 0) != net->sw_topo[k]) net->topo_valid = 0;
+    if (!net->topo_valid) {
+        net->n_live = topology(comp);
+        net->y_topo = 0;
+        for (k = 0; k < DIM_N_SW; k++) net->sw_topo[k] = BA(sw, k) != 0;
+        net->topo_valid = 1;
+        net->f_valid = 0;
+    }
+    if (build_y(comp)) net->f_valid = 0;
+    if (net->loads_valid && net->load_key[0] == R(load_scale) && net->load_key[1] == R(V_lo)) {
+        for (k = 0; k < DIM_N_PV && net->loads_valid; k++)
+            if (net->load_key[2 + k] != RA(P_pv, k)) net->loads_valid = 0;
+    } else {
+        net->loads_valid = 0;
+    }
+    if (!net->loads_valid) {
+        /* aggregated load coefficients per node */
+        const double s = R(load_scale), r = 1.0 / R(V_lo);
+        for (i = 0; i < net->n; i++) {
+            const NetNode *nd = &d->node[i];
+            net->ppv[i] = 0.0;
+            net->ap2[i] = s * nd->p0 * nd->zp;
+            net->ap1[i] = s * nd->p0 * nd->ip;
+            net->ap0[i] = s * nd->p0 * nd->pp;
+            net->aq2[i] = s * nd->q0 * nd->zq;
+            net->aq1[i] = s * nd->q0 * nd->iq;
+            net->aq0[i] = s * nd->q0 * nd->pq;
+        }
+        for (k = 0; k < d->n_pv; k++) {
+            net->ppv[d->pv[k].node] += RA(P_pv, k);
+            net->ap0[d->pv[k].node] -= RA(P_pv, k);
+        }
+        for (i = 0; i < net->n; i++) {
+            net->has_load[i] = net->ap2[i] != 0.0 || net->ap1[i] != 0.0 ||
+                               net->ap0[i] != 0.0 || net->aq2[i] != 0.0 ||
+                               net->aq1[i] != 0.0 || net->aq0[i] != 0.0;
+            net->gp_lo[i] = net->ap2[i] + (net->ap1[i] + net->ap0[i] * r) * r;
+            net->gq_lo[i] = net->aq2[i] + (net->aq1[i] + net->aq0[i] * r) * r;
+        }
+        net->load_key[0] = R(load_scale);
+        net->load_key[1] = R(V_lo);
+        for (k = 0; k < DIM_N_PV; k++) net->load_key[2 + k] = RA(P_pv, k);
+        net->loads_valid = 1;
+        net->f_valid = 0;
+        net->j_valid = 0; /* the loads' constant-impedance part is in the Jacobian */
+    }
+    memset(net->inj, 0, 2 * (size_t)net->n * sizeof(double));
+    for (k = 0; k < d->n_dg; k++) {
+        net->inj[2 * d->dg[k].node] += RA(I_re, k);
+        net->inj[2 * d->dg[k].node + 1] += RA(I_im, k);
+    }
+}
+
+/* The warm start: the last solution, its mismatch known from the last solve when the
+ * mismatch function did not change (minus the change of the DG currents), or the linear
+ * extrapolation 2 v - v_prev of the last two solutions (same switch states) when that has a
+ * smaller mismatch.  Returns 1 when net->F holds the mismatch at net->x (squared norm in
+ * *s2_out, largest component in *fm_out). */
+static int warm_start(ModelInstance *comp, double *s2_out, double *fm_out) {
+    Net *net = NET;
+    const NetData *d = &net->d;
+    const int n = net->n;
+    double s2, fm, s2p, fmp;
+    int k, i;
+    if (!net->f_valid || memcmp(net->x, net->x_last, 2 * (size_t)n * sizeof(double)) != 0)
+        return 0;
+    memcpy(net->F, net->f_last, 2 * (size_t)n * sizeof(double));
+    for (k = 0; k < d->n_dg; k++) {
+        const int i2 = 2 * d->dg[k].node;
+        if (!net->live[i2 / 2]) continue;
+        net->F[i2] -= RA(I_re, k) - net->i_last[2 * k];
+        net->F[i2 + 1] -= RA(I_im, k) - net->i_last[2 * k + 1];
+    }
+    s2 = norms(net, net->F, &fm);
+    *s2_out = s2;
+    *fm_out = fm;
+    if (fm <= R(tol) || !DATA.have_prev) return 1;
+    for (i = 0; i < n; i++) {
+        const int ok = net->live[i] && (DATA.v_prev_re[i] != 0.0 || DATA.v_prev_im[i] != 0.0);
+        net->xt[2 * i] = ok ? 2.0 * net->x[2 * i] - DATA.v_prev_re[i] : net->x[2 * i];
+        net->xt[2 * i + 1] = ok ? 2.0 * net->x[2 * i + 1] - DATA.v_prev_im[i] : net->x[2 * i + 1];
+    }
+    s2p = residual(comp, net->xt, net->Ft, &fmp);
+    if (s2p < s2) {
+        swap_xf(net);
+        *s2_out = s2p;
+        *fm_out = fmp;
+    }
+    return 1;
 }
 
 /* Solve from up to three start points: the warm start (last solution, neighbours), zero
@@ -563,35 +1034,21 @@ static fmi2Status solve(ModelInstance *comp) {
     const NetData *d = &net->d;
     static const char *const start_name[] = {"the last solution", "zero voltage",
                                              "the open-circuit voltages"};
-    int n_live, k, i, iter = 0, nfac = 0, imax = 0, bad = 0, attempt, st = 1;
+    int k, i, iter = 0, nfac = 0, bad = 0, attempt, st = 1, same_sw;
     double fmax = 0.0;
 
-    n_live = topology(comp);
-    build_y(comp);
-    /* aggregated load coefficients of the energized nodes */
-    for (i = 0; i < net->n; i++) {
-        const NetNode *nd = &d->node[i];
-        const double s = R(load_scale);
-        net->ppv[i] = 0.0;
-        net->ap2[i] = s * nd->p0 * nd->zp;
-        net->ap1[i] = s * nd->p0 * nd->ip;
-        net->ap0[i] = s * nd->p0 * nd->pp;
-        net->aq2[i] = s * nd->q0 * nd->zq;
-        net->aq1[i] = s * nd->q0 * nd->iq;
-        net->aq0[i] = s * nd->q0 * nd->pq;
-    }
-    for (k = 0; k < d->n_pv; k++) {
-        net->ppv[d->pv[k].node] += RA(P_pv, k);
-        net->ap0[d->pv[k].node] -= RA(P_pv, k);
-    }
+    prepare(comp);
     for (attempt = 0; attempt < 3 && st != 0; attempt++) {
+        int have_f = 0;
+        double s2 = 0.0;
         if (attempt > 0) net->j_valid = 0; /* a fresh Jacobian at the new start point */
         if (attempt == 1) {
-            for (k = 0; k < net->m; k++) net->x[k] = 0.0;
+            for (k = 0; k < 2 * net->n; k++) net->x[k] = 0.0;
         } else {
-            initial_guess(comp, n_live, attempt == 0);
+            initial_guess(comp, net->n_live, attempt == 0);
+            if (attempt == 0) have_f = warm_start(comp, &s2, &fmax);
         }
-        st = newton(comp, I(max_iter), &iter, &nfac, &fmax, &imax, &bad);
+        st = newton(comp, I(max_iter), have_f, s2, &iter, &nfac, &fmax, &bad);
         if (st == 3) {
             log_error(comp,
                       "Network: the network matrix is singular at node %s: its energized "
@@ -607,14 +1064,29 @@ static fmi2Status solve(ModelInstance *comp) {
         log_error(comp,
                   "Network: the network solve did not converge from any start point in %d "
                   "linear solves each (largest current mismatch %g pu at node %s; tol = %g)",
-                  I(max_iter), fmax, d->node[imax].id, R(tol));
+                  I(max_iter), fmax, d->node[worst_node(net, net->F)].id, R(tol));
         return fmi2Error;
     }
+    /* the last two solutions (for the extrapolated start) while the switches hold */
+    same_sw = DATA.have_solution;
+    for (k = 0; same_sw && k < DIM_N_SW; k++) same_sw = DATA.key_int[k] == (BA(sw, k) ? 1 : 0);
+    if (same_sw) {
+        memcpy(DATA.v_prev_re, DATA.v_re, sizeof DATA.v_re);
+        memcpy(DATA.v_prev_im, DATA.v_im, sizeof DATA.v_im);
+    }
+    DATA.have_prev = same_sw;
     for (i = 0; i < net->n; i++) {
         DATA.v_re[i] = net->x[2 * i];
         DATA.v_im[i] = net->x[2 * i + 1];
     }
-    I(n_energized) = n_live;
+    memcpy(net->f_last, net->F, 2 * (size_t)net->n * sizeof(double));
+    memcpy(net->x_last, net->x, 2 * (size_t)net->n * sizeof(double));
+    for (k = 0; k < d->n_dg; k++) {
+        net->i_last[2 * k] = RA(I_re, k);
+        net->i_last[2 * k + 1] = RA(I_im, k);
+    }
+    net->f_valid = 1;
+    I(n_energized) = net->n_live;
     I(n_iter) = iter;
     I(n_factor) = nfac;
     R(mismatch) = fmax;
@@ -632,13 +1104,12 @@ static void outputs(ModelInstance *comp) {
         const double vr = DATA.v_re[i], vi = DATA.v_im[i];
         const double mag = sqrt(vr * vr + vi * vi);
         RA(Vmag, i) = mag;
-        if (net->live[i]) {
-            const NetNode *nd = &d->node[i];
-            const double s = R(load_scale);
+        if (net->live[i] && net->has_load[i]) {
+            /* the aggregated coefficients: ap0 is the load's constant power minus the PV */
             const double mm = mag >= vlo ? mag : vlo;
             const double f = mag >= vlo ? 1.0 : (mag / vlo) * (mag / vlo);
-            pl += s * nd->p0 * (nd->zp * mm * mm + nd->ip * mm + nd->pp) * f;
-            ql += s * nd->q0 * (nd->zq * mm * mm + nd->iq * mm + nd->pq) * f;
+            pl += ((net->ap2[i] * mm + net->ap1[i]) * mm + (net->ap0[i] + net->ppv[i])) * f;
+            ql += ((net->aq2[i] * mm + net->aq1[i]) * mm + net->aq0[i]) * f;
             ppv += net->ppv[i] * f;
         }
     }
@@ -693,4 +1164,37 @@ fmi2Status model_outputs(ModelInstance *comp) {
     DATA.have_solution = 1;
     outputs(comp);
     return fmi2OK;
+}
+
+/* A deserialized state: the kept solution and its key are plain numbers (no index or size),
+ * so they must be finite and the flags 0 or 1. */
+int model_check_state(ModelInstance *comp, const ModelState *s) {
+    const ModelData *d = &s->d;
+    int k;
+    if (d->have_solution != 0 && d->have_solution != 1) {
+        log_error(comp, "Network: fmi2DeSerializeFMUstate: have_solution = %d is neither 0 nor 1",
+                  d->have_solution);
+        return 0;
+    }
+    for (k = 0; k < DIM_N_NODE; k++) {
+        if (!isfinite(d->v_re[k]) || !isfinite(d->v_im[k])) {
+            log_error(comp, "Network: fmi2DeSerializeFMUstate: kept voltage of node %d is not "
+                      "finite", k + 1);
+            return 0;
+        }
+    }
+    for (k = 0; k < NET_KEY_REALS; k++) {
+        if (!isfinite(d->key[k])) {
+            log_error(comp, "Network: fmi2DeSerializeFMUstate: solve key %d is not finite", k);
+            return 0;
+        }
+    }
+    for (k = 0; k < DIM_N_SW; k++) {
+        if (d->key_int[k] != 0 && d->key_int[k] != 1) {
+            log_error(comp, "Network: fmi2DeSerializeFMUstate: switch %d of the solve key is %d",
+                      k + 1, d->key_int[k]);
+            return 0;
+        }
+    }
+    return 1;
 }
