@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
             2,
             lambda: timed(spec, root / "dask2", scheduler=address),
         )
-    print(f"speed-up, 2 local workers over 1: {r2 / r1:.2f}x (aim: >= 1.7x)")
+    print(f"speed-up, 2 local workers over 1: {r2 / r1:.2f}x (aim: >= 1.8x on an idle machine)")
     return 0
 
 

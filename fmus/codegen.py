@@ -55,8 +55,89 @@ C_VARI = {
 }
 
 
+# FMI 2.0 (section 2.2.7, the tables of causality x variability and of initial): the legal
+# combinations and, for each, the values ``initial`` may take, the default first (cases A-E of
+# the standard).  ``()``: no initial attribute at all (inputs, case D).
+INITIAL = {
+    ("output", "constant"): ("exact",),  # A
+    ("local", "constant"): ("exact",),  # A
+    ("parameter", "fixed"): ("exact", "approx"),  # B
+    ("parameter", "tunable"): ("exact", "approx"),  # B
+    ("calculatedParameter", "fixed"): ("calculated", "approx"),  # C
+    ("calculatedParameter", "tunable"): ("calculated", "approx"),  # C
+    ("local", "fixed"): ("calculated", "approx"),  # C
+    ("local", "tunable"): ("calculated", "approx"),  # C
+    ("input", "discrete"): (),  # D
+    ("input", "continuous"): (),  # D
+    ("output", "discrete"): ("calculated", "exact", "approx"),  # E
+    ("output", "continuous"): ("calculated", "exact", "approx"),  # E
+    ("local", "discrete"): ("calculated", "exact", "approx"),  # E
+    ("local", "continuous"): ("calculated", "exact", "approx"),  # E
+}
+
+# the smallest normal positive double: ``positive`` (x > 0) is rendered as this inclusive min
+POSITIVE_MIN = sys.float_info.min
+# the GUID is the hash of the generated files with this in place of the GUID itself
+GUID_PLACEHOLDER = "{00000000-0000-0000-0000-000000000000}"
+
+
 class DefinitionError(ValueError):
     """A model.toml that does not describe a valid FMU."""
+
+
+def check_combination(
+    path: Path, where: str, vtype: str, caus: str, vari: str, initial: str | None, start
+) -> str | None:
+    """Check causality, variability, initial and start against the FMI 2.0 tables.
+
+    Parameters
+    ----------
+    path : Path
+        The definition (for the message).
+    where : str
+        Which variable (for the message).
+    vtype, caus, vari : str
+        Type, causality and variability.
+    initial : str or None
+        The ``initial`` given in model.toml (None: the default of the combination, which for
+        an output or local is ``exact`` when a start value is given, else ``calculated``).
+    start
+        The start value given, or None.
+
+    Returns
+    -------
+    str or None
+        The initial the variable takes (None for inputs, which have no initial attribute).
+
+    Raises
+    ------
+    DefinitionError
+        For a combination the standard does not allow, naming the variable and the values.
+    """
+    combo = f"causality={caus!r}, variability={vari!r}"
+    if vari == "continuous" and vtype != "Real":
+        raise _err(path, where, f"variability='continuous' is for Real variables only, not {vtype}")
+    if (caus, vari) not in INITIAL:
+        raise _err(path, where, f"{combo} is not a legal combination in FMI 2.0")
+    allowed = INITIAL[(caus, vari)]
+    if not allowed:
+        if initial is not None:
+            raise _err(path, where, f"{combo} takes no initial attribute, got {initial!r}")
+        if start is None:
+            raise _err(path, where, f"an input needs a start value ({combo})")
+        return None
+    if initial is None:
+        if "exact" in allowed and ("calculated" not in allowed or start is not None):
+            initial = "exact"
+        else:
+            initial = allowed[0]
+    if initial not in allowed:
+        raise _err(path, where, f"initial={initial!r} is not allowed for {combo} ({allowed})")
+    if initial == "calculated" and start is not None:
+        raise _err(path, where, f"initial='calculated' takes no start value ({combo})")
+    if initial in ("exact", "approx") and start is None:
+        raise _err(path, where, f"initial={initial!r} needs a start value ({combo})")
+    return initial
 
 
 @dataclass
@@ -141,9 +222,8 @@ def load(path: Path, dim_overrides: dict[str, int] | None = None) -> Model:
         if v < 1:
             raise _err(path, f"[dims] {k}", f"must be >= 1, got {v}")
 
-    # the GUID changes whenever the definition or a structural size changes
-    digest = hashlib.sha256(raw_text + repr(sorted(dims.items())).encode()).hexdigest()
-    guid = "{" + str(uuid.UUID(digest[:32])) + "}"
+    # the GUID is set by render_all from the generated files
+    guid = GUID_PLACEHOLDER
 
     model = Model(
         name=name,
@@ -174,8 +254,12 @@ def load(path: Path, dim_overrides: dict[str, int] | None = None) -> Model:
             "start": float(meta.get("substep", 1e-4)),
             "unit": "s",
             "positive": True,
-            "description": "internal fixed RK4 sub-step of Co-Simulation doStep (the step is cut "
-            "into equal sub-steps no longer than this, and at time events)",
+            "min": 1e-9,  # a floor: a step of 1 s is 1e9 sub-steps at most
+            "description": meta.get(
+                "substep_description",
+                "internal fixed RK4 sub-step of Co-Simulation doStep (the step is cut "
+                "into equal sub-steps no longer than this, and at time events)",
+            ),
         }
     )
     states: list[Var] = []
@@ -212,14 +296,7 @@ def load(path: Path, dim_overrides: dict[str, int] | None = None) -> Model:
         start = spec.get("start")
         if caus in {"parameter", "input"} and start is None:
             raise _err(path, where, f"a {caus} needs a start value")
-        initial = spec.get("initial")
-        if initial is None:
-            if caus in {"parameter", "input"}:
-                initial = None  # implied exact
-            elif caus == "calculatedParameter" or (caus in {"output", "local"} and start is None):
-                initial = "calculated"
-            else:
-                initial = "exact"
+        initial = check_combination(path, where, vtype, caus, vari, spec.get("initial"), start)
         dim = spec.get("dim")
         shape: list[int] = []
         for d in [] if dim is None else (dim if isinstance(dim, list) else [dim]):
@@ -263,7 +340,7 @@ def load(path: Path, dim_overrides: dict[str, int] | None = None) -> Model:
                 start=starts[k],
                 unit=spec.get("unit"),
                 description=spec["description"],
-                minimum=spec.get("min"),
+                minimum=_effective_min(spec.get("min"), bool(spec.get("positive", False))),
                 maximum=spec.get("max"),
                 positive=bool(spec.get("positive", False)),
                 state=is_state,
@@ -310,6 +387,13 @@ def load(path: Path, dim_overrides: dict[str, int] | None = None) -> Model:
             if not targets or any(t.causality != "input" for t in targets):
                 raise _err(path, v.name, f"dependency {dep!r} is not an input")
     return model
+
+
+def _effective_min(minimum, positive: bool):
+    """The inclusive min that ``positive`` (x > 0) and ``min`` together amount to."""
+    if not positive:
+        return minimum
+    return POSITIVE_MIN if minimum is None or minimum < POSITIVE_MIN else minimum
 
 
 def _fmt(x) -> str:
@@ -384,7 +468,7 @@ def render_xml(model: Model) -> str:
             f'causality="{v.causality}"',
             f'variability="{v.variability}"',
         ]
-        if v.initial and v.causality not in {"parameter", "input"}:
+        if v.initial and not (v.causality == "parameter" and v.initial == "exact"):
             attrs.append(f'initial="{v.initial}"')
         tattrs = []
         if v.type == "Real":
@@ -394,8 +478,6 @@ def render_xml(model: Model) -> str:
                 tattrs.append(f'unit="{escape(v.unit)}"')
             if v.minimum is not None:
                 tattrs.append(f'min="{_fmt(v.minimum)}"')
-            elif v.positive:
-                tattrs.append('min="0"')
             if v.maximum is not None:
                 tattrs.append(f'max="{_fmt(v.maximum)}"')
         if v.start is not None and v.initial != "calculated":
@@ -511,7 +593,7 @@ def render_header(model: Model) -> str:
             flags.append("VF_STATE")
         if v.derivative_of:
             flags.append("VF_DERIVATIVE")
-        if v.initial == "exact" or v.causality in {"parameter", "input"}:
+        if v.initial == "exact" or v.causality == "input":
             flags.append("VF_EXACT")
         lines.append(
             f'    {{"{v.name}", {C_TYPE[v.type]}, {C_CAUS[v.causality]}, {C_VARI[v.variability]}, '
@@ -571,6 +653,32 @@ def render_markdown(model: Model) -> str:
     return "\n".join(rows) + "\n"
 
 
+def guid_of(xml: str, header: str) -> str:
+    """The GUID of an FMU whose generated files are ``xml`` and ``header``.
+
+    It is a hash of both with the GUID itself replaced by :data:`GUID_PLACEHOLDER`, so any
+    change of the generated modelDescription.xml or C variable table (from model.toml, a
+    structural size or codegen itself) gives a new GUID.
+    """
+    xml = re.sub(r'guid="[^"]*"', f'guid="{GUID_PLACEHOLDER}"', xml, count=1)
+    header = re.sub(
+        r'#define MODEL_GUID "[^"]*"', f'#define MODEL_GUID "{GUID_PLACEHOLDER}"', header
+    )
+    digest = hashlib.sha256((xml + "\0" + header).encode()).hexdigest()
+    return "{" + str(uuid.UUID(digest[:32])) + "}"
+
+
+def render_all(model: Model) -> dict[str, str]:
+    """Set ``model.guid`` from the generated files and render them: ``{file name: text}``."""
+    model.guid = GUID_PLACEHOLDER
+    model.guid = guid_of(render_xml(model), render_header(model))
+    return {
+        "modelDescription.xml": render_xml(model),
+        "model_vars.h": render_header(model),
+        f"{model.name}.md": render_markdown(model),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("definition", type=Path)
@@ -587,11 +695,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"codegen: {exc}", file=sys.stderr)
         return 1
     args.outdir.mkdir(parents=True, exist_ok=True)
-    for fname, text in (
-        ("modelDescription.xml", render_xml(model)),
-        ("model_vars.h", render_header(model)),
-        (f"{model.name}.md", render_markdown(model)),
-    ):
+    for fname, text in render_all(model).items():
         target = args.outdir / fname
         # write only on change so that CMake does not rebuild needlessly
         if not target.exists() or target.read_text() != text:

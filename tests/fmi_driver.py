@@ -43,9 +43,15 @@ class Driver:
         Override the GUID passed to fmi2Instantiate (to test the mismatch check).
     resource_location : str, optional
         Override fmuResourceLocation.
+    unzip : str, optional
+        An extracted copy of ``fmu`` to load (default: extract it now).
+    logging_on : bool, optional
+        The ``loggingOn`` argument of fmi2Instantiate.
     """
 
-    def __init__(self, fmu, interface="CS", guid=None, resource_location=None, unzip=None):
+    def __init__(
+        self, fmu, interface="CS", guid=None, resource_location=None, unzip=None, logging_on=False
+    ):
         self.md = read_model_description(str(fmu))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.var = {v.name: v for v in self.md.modelVariables}
@@ -81,7 +87,7 @@ class Driver:
             location.encode(),
             ctypes.byref(self._cb),
             0,
-            0,
+            1 if logging_on else 0,
         )
         self.interface = interface
 
@@ -139,8 +145,87 @@ class Driver:
     def step(self, t: float, h: float) -> int:
         return self.raw["fmi2DoStep"](self.c, t, h, 1)
 
+    def setup(self, t0: float = 0.0, stop: float | None = None) -> int:
+        """fmi2SetupExperiment with an optional stop time."""
+        return self.raw["fmi2SetupExperiment"](
+            self.c, 0, 0.0, t0, 0 if stop is None else 1, 0.0 if stop is None else stop
+        )
+
+    def time(self) -> float:
+        """fmi2GetRealStatus(fmi2LastSuccessfulTime) (Co-Simulation)."""
+        out = ctypes.c_double()
+        st = self.raw["fmi2GetRealStatus"](self.c, 2, ctypes.byref(out))
+        if st:
+            raise RuntimeError(f"fmi2GetRealStatus: status {st}: {self.last_error()}")
+        return out.value
+
+    def set_debug_logging(self, on: bool, categories: list[str]) -> int:
+        """fmi2SetDebugLogging(on, len(categories), categories)."""
+        arr = (ctypes.c_char_p * max(len(categories), 1))(*[c.encode() for c in categories])
+        return self.raw["fmi2SetDebugLogging"](self.c, 1 if on else 0, len(categories), arr)
+
+    # -- FMU state
+    def get_state(self) -> tuple[int, ctypes.c_void_p]:
+        """fmi2GetFMUstate into a new state; returns (status, state)."""
+        state = ctypes.c_void_p()
+        return self.raw["fmi2GetFMUstate"](self.c, ctypes.byref(state)), state
+
+    def set_state(self, state) -> int:
+        return self.raw["fmi2SetFMUstate"](self.c, state)
+
+    def free_state(self, state) -> int:
+        return self.raw["fmi2FreeFMUstate"](self.c, ctypes.byref(state))
+
+    def serialize(self, state) -> bytes:
+        """fmi2SerializedFMUstateSize + fmi2SerializeFMUstate of ``state``."""
+        size = ctypes.c_size_t()
+        st = self.raw["fmi2SerializedFMUstateSize"](self.c, state, ctypes.byref(size))
+        if st:
+            raise RuntimeError(f"fmi2SerializedFMUstateSize: status {st}: {self.last_error()}")
+        buf = (ctypes.c_char * size.value)()
+        st = self.raw["fmi2SerializeFMUstate"](self.c, state, buf, size)
+        if st:
+            raise RuntimeError(f"fmi2SerializeFMUstate: status {st}: {self.last_error()}")
+        return bytes(buf)
+
+    def deserialize(self, blob: bytes) -> tuple[int, ctypes.c_void_p]:
+        """fmi2DeSerializeFMUstate of ``blob`` into a new state; returns (status, state)."""
+        state = ctypes.c_void_p()
+        buf = (ctypes.c_char * max(len(blob), 1)).from_buffer_copy(blob or b"\0")
+        st = self.raw["fmi2DeSerializeFMUstate"](self.c, buf, len(blob), ctypes.byref(state))
+        return st, state
+
     def free(self):
         if self.c:
             self.raw["fmi2FreeInstance"](self.c)
             self.c = None
         self.fmu.freeLibrary()
+
+
+def outputs_across_a_set(d: Driver, values: dict) -> tuple[dict, dict]:
+    """Every Real output read, ``values`` set, every Real output read again (no step between).
+
+    What the C code computes, not what modelDescription.xml declares: an output without
+    direct feedthrough from the inputs set must read the same both times.
+
+    Returns
+    -------
+    before, after : dict
+        ``{output name: value}`` before and after the set.
+    """
+    names = [v.name for v in d.md.modelVariables if v.causality == "output" and v.type == "Real"]
+    before = {n: d.get(n) for n in names}
+    st = d.set_reals(values)
+    if st:
+        raise RuntimeError(f"set {values}: status {st}: {d.last_error()}")
+    return before, {n: d.get(n) for n in names}
+
+
+def declared_dependencies(d: Driver) -> dict[str, set[str] | None]:
+    """``{output name: names of the variables it depends on}`` from ModelStructure (None:
+    depends on everything)."""
+    out = {}
+    for unknown in d.md.outputs:
+        deps = unknown.dependencies
+        out[unknown.variable.name] = None if deps is None else {v.name for v in deps}
+    return out

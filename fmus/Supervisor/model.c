@@ -384,3 +384,41 @@ fmi2Status model_event(ModelInstance *comp) {
     schedule_sample(comp);
     return fmi2OK;
 }
+
+/* A deserialized state: each active filter's order n bounds the loops over its states, so
+ * it must lie in 0..NC; its coefficients must be finite and its monic denominator Hurwitz
+ * (as a commit makes it); the sample schedule must be finite. */
+int model_check_state(ModelInstance *comp, const ModelState *s) {
+    const ModelData *d = &s->d;
+    int j, k, kind, c, row;
+    double bad;
+    for (j = 0; j < DIM_NOP; j++) {
+        for (kind = KIND_S; kind <= KIND_H; kind++) {
+            for (k = 0; k < n_dg(kind); k++) {
+                const Filter *f = kind == KIND_S ? &d->fs[j][k] : &d->fh[j][k];
+                double p[DIM_NC + 1];
+                int ok = f->n >= 0 && f->n <= DIM_NC && isfinite(f->d);
+                for (c = 0; ok && c < DIM_NC; c++) ok = isfinite(f->a[c]) && isfinite(f->c[c]);
+                if (ok && f->n > 0) {
+                    for (c = 0; c < f->n; c++) p[c] = f->a[c];
+                    p[f->n] = 1.0;
+                    ok = hurwitz(p, f->n, &row, &bad);
+                }
+                if (!ok) {
+                    log_error(comp,
+                              "Supervisor: fmi2DeSerializeFMUstate: the active FFC of %s %d, slot "
+                              "%d is no stable filter of order 0..%d (order %d)",
+                              KIND_DG[kind], k + 1, j + 1, DIM_NC, f->n);
+                    return 0;
+                }
+            }
+        }
+    }
+    if (!isfinite(d->next_sample_k) || d->next_sample_k < 0.0 || !isfinite(d->t0)) {
+        log_error(comp,
+                  "Supervisor: fmi2DeSerializeFMUstate: sample schedule k = %g, t0 = %g is not "
+                  "finite", d->next_sample_k, d->t0);
+        return 0;
+    }
+    return 1;
+}

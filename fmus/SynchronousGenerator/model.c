@@ -186,3 +186,11 @@ fmi2Status model_event(ModelInstance *comp) {
     (void)comp;
     return fmi2OK;
 }
+
+/* A deserialized state: the model keeps no data of its own beyond the variable table (which
+ * the runtime checks), so there is nothing more to check. */
+int model_check_state(ModelInstance *comp, const ModelState *s) {
+    (void)comp;
+    (void)s;
+    return 1;
+}

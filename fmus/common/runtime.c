@@ -20,6 +20,7 @@
 #define AFTER_INIT (ST_EVENT | ST_CONTINUOUS | ST_STEP_COMPLETE)
 #define MSG_LEN 1024
 #define SERIAL_MAGIC 0x4d47434fu /* "MGCO" */
+#define MAX_SUBSTEPS 1e9 /* sub-steps in one fmi2DoStep (a bound, not a hang) */
 
 static void extrapolate_inputs(ModelInstance *comp, double t);
 
@@ -46,23 +47,34 @@ static void vlog(ModelInstance *comp, fmi2Status status, const char *category, c
     emit(comp, status, category, msg);
 }
 
+/* Each message goes out only if its category is enabled (fmi2Instantiate's loggingOn and
+ * fmi2SetDebugLogging set comp->log_mask). */
 void log_error(ModelInstance *comp, const char *fmt, ...) {
     va_list ap;
+    if (!(comp->log_mask & LOG_ERROR)) return;
     va_start(ap, fmt);
-    vlog(comp, fmi2Error, "logStatusError", fmt, ap); /* errors are always reported */
+    vlog(comp, fmi2Error, "logStatusError", fmt, ap);
+    va_end(ap);
+}
+
+void log_warning(ModelInstance *comp, const char *fmt, ...) {
+    va_list ap;
+    if (!(comp->log_mask & LOG_WARNING)) return;
+    va_start(ap, fmt);
+    vlog(comp, fmi2Warning, "logStatusWarning", fmt, ap);
     va_end(ap);
 }
 
 void log_event(ModelInstance *comp, const char *fmt, ...) {
     va_list ap;
-    if (!comp->logging_on) return;
+    if (!(comp->log_mask & LOG_EVENTS)) return;
     va_start(ap, fmt);
     vlog(comp, fmi2OK, "logEvents", fmt, ap);
     va_end(ap);
 }
 
 static void log_call(ModelInstance *comp, const char *fname) {
-    if (comp->logging_on && (comp->log_mask & 8u)) emit(comp, fmi2OK, "logAll", fname);
+    if (comp->log_mask & LOG_ALL) emit(comp, fmi2OK, "logAll", fname);
 }
 
 const char *var_name(int vr) {
@@ -192,7 +204,11 @@ static int settable(ModelInstance *comp, const VarInfo *v, const char *fname, in
     int ok = 0;
     const int before_init = comp->state & (ST_INSTANTIATED | ST_INITIALIZATION);
     switch (v->causality) {
-    case CA_INPUT: ok = 1; break;
+    case CA_INPUT:
+        /* FMI 2.0 ME state table: ContinuousTimeMode takes continuous-time inputs only,
+         * discrete ones (Integer, Boolean, discrete Real) are set in EventMode */
+        ok = !(comp->state & ST_CONTINUOUS) || v->variability == VA_CONTINUOUS;
+        break;
     case CA_PARAMETER:
         ok = before_init || (v->variability == VA_TUNABLE &&
                              (comp->state & (ST_EVENT | ST_STEP_COMPLETE)));
@@ -210,7 +226,8 @@ static int settable(ModelInstance *comp, const VarInfo *v, const char *fname, in
                   v->causality == CA_OUTPUT ? "an output"
                   : v->causality == CA_PARAMETER && v->variability == VA_FIXED
                       ? "a fixed parameter"
-                      : "not settable",
+                  : v->causality == CA_INPUT ? "a discrete input"
+                                             : "not settable",
                   state_name(comp->state));
     }
     return ok;
@@ -274,37 +291,47 @@ static fmi2Status update(ModelInstance *comp) {
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
+/* FMI 2.0 (2.1.5): loggingOn with no categories enables every category, with k categories
+ * exactly those k; loggingOn = false with no categories disables every category, with k
+ * categories those k only.  An unknown category is answered with fmi2Warning (and changes
+ * nothing); the known ones of the same call are applied. */
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
     ModelInstance *comp = (ModelInstance *)c;
-    size_t k;
     static const char *names[] = {"logEvents", "logStatusWarning", "logStatusError", "logAll"};
+    const unsigned all = LOG_EVENTS | LOG_WARNING | LOG_ERROR | LOG_ALL;
+    unsigned given = 0;
+    fmi2Status st = fmi2OK;
+    size_t k;
     CHECK("fmi2SetDebugLogging", ANY_STATE);
-    comp->logging_on = loggingOn ? 1 : 0;
-    if (nCategories == 0) {
-        comp->log_mask = 0xfu;
-        return fmi2OK;
-    }
-    if (!categories) {
-        log_error(comp, "%s: fmi2SetDebugLogging: categories is NULL", MODEL_NAME);
+    if (nCategories > 0 && !categories) {
+        log_error(comp, "%s: fmi2SetDebugLogging: categories is NULL for %u categories",
+                  MODEL_NAME, (unsigned)nCategories);
         return finish(comp, fmi2Error);
     }
-    comp->log_mask = 0;
     for (k = 0; k < nCategories; k++) {
         unsigned j, found = 0;
         for (j = 0; j < 4; j++) {
             if (categories[k] && strcmp(categories[k], names[j]) == 0) {
-                comp->log_mask |= 1u << j;
+                given |= 1u << j;
                 found = 1;
             }
         }
         if (!found) {
-            log_error(comp, "%s: unknown log category '%s'", MODEL_NAME,
-                      categories[k] ? categories[k] : "(null)");
-            return finish(comp, fmi2Error);
+            log_warning(comp,
+                        "%s: fmi2SetDebugLogging: unknown log category '%s' ignored (known: "
+                        "logEvents, logStatusWarning, logStatusError, logAll)",
+                        MODEL_NAME, categories[k] ? categories[k] : "(null)");
+            st = fmi2Warning;
         }
     }
-    return fmi2OK;
+    if (nCategories == 0)
+        comp->log_mask = loggingOn ? all : 0u;
+    else if (loggingOn)
+        comp->log_mask = given;
+    else
+        comp->log_mask &= ~given;
+    return st;
 }
 
 static char *dupstr(const char *s) {
@@ -325,6 +352,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (!functions || !functions->logger) return NULL; /* nobody to tell */
     memset(&tmp, 0, sizeof tmp);
     tmp.cb = *functions;
+    tmp.log_mask = LOG_WARNING | LOG_ERROR;
     tmp.instance_name = (char *)(instanceName ? instanceName : "?");
     if (!instanceName || !*instanceName) {
         log_error(&tmp, "%s: fmi2Instantiate: instanceName is empty", MODEL_NAME);
@@ -348,8 +376,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     comp->instance_name = dupstr(instanceName);
     comp->resource_location = dupstr(fmuResourceLocation);
     comp->type = fmuType;
-    comp->logging_on = loggingOn ? 1 : 0;
-    comp->log_mask = 0xfu;
+    /* debug logging (events, every call) as asked; warnings and errors always */
+    comp->log_mask = loggingOn ? (LOG_EVENTS | LOG_WARNING | LOG_ERROR | LOG_ALL)
+                               : (LOG_WARNING | LOG_ERROR);
     comp->state = ST_INSTANTIATED;
     comp->dirty = 1;
     set_start_values(comp);
@@ -421,6 +450,8 @@ fmi2Status fmi2Reset(fmi2Component c) {
     CHECK("fmi2Reset", ANY_STATE);
     set_start_values(comp);
     comp->s.time = comp->start_time = 0.0;
+    comp->stop_time = 0.0; /* fmi2SetupExperiment's settings are gone with the reset */
+    comp->stop_time_defined = 0;
     comp->state = ST_INSTANTIATED;
     comp->dirty = 1;
     return fmi2OK;
@@ -590,11 +621,131 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 /* ------------------------------------------------------------ FMU state */
 
+/* The serialized state: this header, then the ModelState as it is in memory.  The header
+ * carries the format version, the payload size, a CRC-32 of the payload (IEEE 802.3, as
+ * zlib.crc32) and the GUID (zero-padded to 64 bytes); fmi2DeSerializeFMUstate checks all of
+ * them and then every field of the payload (check_state), so neither a corrupted nor a
+ * crafted blob can put the instance into a state the model cannot run from. */
+#define SERIAL_VERSION 2u
 typedef struct {
     uint32_t magic;
+    uint32_t version;
     uint32_t size;
+    uint32_t crc;
     char guid[64];
 } SerialHeader;
+
+static uint32_t crc32_of(const unsigned char *p, size_t n) {
+    uint32_t crc = 0xffffffffu;
+    size_t k;
+    int b;
+    for (k = 0; k < n; k++) {
+        crc ^= p[k];
+        for (b = 0; b < 8; b++) crc = (crc >> 1) ^ (0xedb88320u & (0u - (crc & 1u)));
+    }
+    return crc ^ 0xffffffffu;
+}
+
+/* The instance states a stored state may bring back, by interface. */
+static int restorable(const ModelInstance *comp, int machine_state) {
+    const int common = ST_INSTANTIATED | ST_INITIALIZATION | ST_TERMINATED;
+    const int by_type =
+        comp->type == fmi2CoSimulation ? ST_STEP_COMPLETE : (ST_EVENT | ST_CONTINUOUS);
+    switch (machine_state) {
+    case ST_INSTANTIATED:
+    case ST_INITIALIZATION:
+    case ST_EVENT:
+    case ST_CONTINUOUS:
+    case ST_STEP_COMPLETE:
+    case ST_TERMINATED: return (machine_state & (common | by_type)) != 0;
+    default: return 0;
+    }
+}
+
+static int is_flag(int x) { return x == 0 || x == 1; }
+
+/* Every field of a state that came from outside: 1 if the model can run from it. */
+static int check_state(ModelInstance *comp, const ModelState *s) {
+    const char *fn = "fmi2DeSerializeFMUstate";
+    int vr, k, n_du = 0;
+    if (!restorable(comp, s->machine_state)) {
+        log_error(comp, "%s: %s: the state was stored in instance state %s (code %d), which a %s "
+                  "instance cannot take", MODEL_NAME, fn,
+                  state_name((InstanceState)s->machine_state), s->machine_state,
+                  comp->type == fmi2CoSimulation ? "Co-Simulation" : "Model Exchange");
+        return 0;
+    }
+    if (!isfinite(s->time)) {
+        log_error(comp, "%s: %s: time = %g is not finite", MODEL_NAME, fn, s->time);
+        return 0;
+    }
+    if (!is_flag(s->next_event_defined) || !is_flag(s->initialized) ||
+        !is_flag(s->states_changed) ||
+        (s->next_event_defined && !isfinite(s->next_event_time))) {
+        log_error(comp, "%s: %s: bad event or initialization flags (next_event_defined = %d, "
+                  "next_event_time = %g, initialized = %d, states_changed = %d)", MODEL_NAME, fn,
+                  s->next_event_defined, s->next_event_time, s->initialized, s->states_changed);
+        return 0;
+    }
+    if ((s->machine_state & (AFTER_INIT | ST_TERMINATED)) && !s->initialized) {
+        log_error(comp, "%s: %s: a state stored in %s must be initialized", MODEL_NAME, fn,
+                  state_name((InstanceState)s->machine_state));
+        return 0;
+    }
+    for (vr = 0; vr < N_VARIABLES; vr++) {
+        const VarInfo *v = &MODEL_VARIABLES[vr];
+        switch (v->type) {
+        case VT_REAL: {
+            const double x = s->r[v->index];
+            if (!isfinite(x)) {
+                log_error(comp, "%s: %s: %s = %g is not finite", MODEL_NAME, fn, v->name, x);
+                return 0;
+            }
+            if (v->causality == CA_PARAMETER && !check_real(comp, v, x)) return 0;
+            break;
+        }
+        case VT_INTEGER: {
+            const int x = s->i[v->index];
+            if (((v->flags & VF_MIN) && x < v->min) || ((v->flags & VF_MAX) && x > v->max)) {
+                log_error(comp, "%s: %s: %s = %d is outside [%g, %g]", MODEL_NAME, fn, v->name,
+                          x, v->min, v->max);
+                return 0;
+            }
+            break;
+        }
+        case VT_BOOLEAN:
+            if (!is_flag(s->b[v->index])) {
+                log_error(comp, "%s: %s: Boolean %s = %d is neither 0 nor 1", MODEL_NAME, fn,
+                          v->name, s->b[v->index]);
+                return 0;
+            }
+            break;
+        }
+    }
+    for (k = 0; k < N_REALS; k++) {
+        if (!isfinite(s->u_set[k]) || !isfinite(s->du[k]) || !isfinite(s->t_set[k])) {
+            log_error(comp, "%s: %s: input extrapolation data of Real %d is not finite",
+                      MODEL_NAME, fn, k);
+            return 0;
+        }
+        if (s->du[k] != 0.0) n_du++;
+    }
+    for (vr = 0; vr < N_VARIABLES; vr++) {
+        const VarInfo *v = &MODEL_VARIABLES[vr];
+        if (v->type == VT_REAL && s->du[v->index] != 0.0 &&
+            !(v->causality == CA_INPUT && v->variability == VA_CONTINUOUS)) {
+            log_error(comp, "%s: %s: %s has an input derivative but is no continuous input",
+                      MODEL_NAME, fn, v->name);
+            return 0;
+        }
+    }
+    if (s->n_du != n_du) {
+        log_error(comp, "%s: %s: n_du = %d but %d inputs have a derivative", MODEL_NAME, fn,
+                  s->n_du, n_du);
+        return 0;
+    }
+    return model_check_state(comp, s);
+}
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     ModelInstance *comp = (ModelInstance *)c;
@@ -604,24 +755,36 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
         log_error(comp, "%s: fmi2GetFMUstate: NULL pointer", MODEL_NAME);
         return finish(comp, fmi2Error);
     }
-    copy = (ModelState *)(*FMUstate ? *FMUstate : malloc(sizeof *copy));
+    copy = (ModelState *)(*FMUstate ? *FMUstate : calloc(1, sizeof *copy));
     if (!copy) {
         log_error(comp, "%s: fmi2GetFMUstate: out of memory", MODEL_NAME);
         return finish(comp, fmi2Error);
     }
     *copy = comp->s;
+    copy->machine_state = (int)comp->state;
     *FMUstate = copy;
     return fmi2OK;
 }
 
+/* Allowed in the error state too (FMI 2.0, 2.1.3): an importer may restart from a state it
+ * stored before the error; the instance takes the instance state it was stored in. */
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     ModelInstance *comp = (ModelInstance *)c;
-    CHECK("fmi2SetFMUstate", NOT_ERROR);
-    if (!FMUstate) {
+    const ModelState *st = (const ModelState *)FMUstate;
+    CHECK("fmi2SetFMUstate", ANY_STATE);
+    if (!st) {
         log_error(comp, "%s: fmi2SetFMUstate: NULL state", MODEL_NAME);
         return finish(comp, fmi2Error);
     }
-    comp->s = *(const ModelState *)FMUstate;
+    if (!restorable(comp, st->machine_state)) {
+        log_error(comp, "%s: fmi2SetFMUstate: the state was stored in instance state %s, which "
+                  "this %s instance cannot take", MODEL_NAME,
+                  state_name((InstanceState)st->machine_state),
+                  comp->type == fmi2CoSimulation ? "Co-Simulation" : "Model Exchange");
+        return finish(comp, fmi2Error);
+    }
+    comp->s = *st;
+    comp->state = (InstanceState)st->machine_state;
     comp->dirty = 1;
     return fmi2OK;
 }
@@ -660,7 +823,9 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
     }
     memset(&h, 0, sizeof h);
     h.magic = SERIAL_MAGIC;
+    h.version = SERIAL_VERSION;
     h.size = (uint32_t)sizeof(ModelState);
+    h.crc = crc32_of((const unsigned char *)FMUstate, sizeof(ModelState));
     strncpy(h.guid, MODEL_GUID, sizeof h.guid - 1);
     memcpy(serializedState, &h, sizeof h);
     memcpy(serializedState + sizeof h, FMUstate, sizeof(ModelState));
@@ -671,7 +836,8 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
                                    fmi2FMUstate *FMUstate) {
     ModelInstance *comp = (ModelInstance *)c;
     SerialHeader h;
-    ModelState *st;
+    char guid[sizeof h.guid];
+    ModelState *tmp, *st;
     CHECK("fmi2DeSerializeFMUstate", ANY_STATE);
     if (!serializedState || !FMUstate || size != sizeof h + sizeof(ModelState)) {
         log_error(comp, "%s: fmi2DeSerializeFMUstate: expected %u bytes, got %u", MODEL_NAME,
@@ -679,18 +845,43 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
         return finish(comp, fmi2Error);
     }
     memcpy(&h, serializedState, sizeof h);
-    h.guid[sizeof h.guid - 1] = 0;
-    if (h.magic != SERIAL_MAGIC || h.size != sizeof(ModelState) || strcmp(h.guid, MODEL_GUID) != 0) {
-        log_error(comp, "%s: fmi2DeSerializeFMUstate: the bytes are not a state of this FMU",
-                  MODEL_NAME);
+    memset(guid, 0, sizeof guid);
+    strncpy(guid, MODEL_GUID, sizeof guid - 1);
+    if (h.magic != SERIAL_MAGIC || h.version != SERIAL_VERSION || h.size != sizeof(ModelState)) {
+        log_error(comp, "%s: fmi2DeSerializeFMUstate: the bytes are not a state of this FMU "
+                  "(magic 0x%08x, format version %u, payload %u bytes; expected 0x%08x, %u, %u)",
+                  MODEL_NAME, (unsigned)h.magic, (unsigned)h.version, (unsigned)h.size,
+                  SERIAL_MAGIC, SERIAL_VERSION, (unsigned)sizeof(ModelState));
         return finish(comp, fmi2Error);
     }
-    st = (ModelState *)(*FMUstate ? *FMUstate : malloc(sizeof *st));
-    if (!st) {
+    if (memcmp(h.guid, guid, sizeof guid) != 0) {
+        log_error(comp, "%s: fmi2DeSerializeFMUstate: the state is of another GUID than this "
+                  "FMU's %s", MODEL_NAME, MODEL_GUID);
+        return finish(comp, fmi2Error);
+    }
+    if (crc32_of((const unsigned char *)serializedState + sizeof h, sizeof(ModelState)) != h.crc) {
+        log_error(comp, "%s: fmi2DeSerializeFMUstate: checksum mismatch: the bytes were changed "
+                  "after fmi2SerializeFMUstate", MODEL_NAME);
+        return finish(comp, fmi2Error);
+    }
+    /* check a private copy first: *FMUstate is changed only for a valid state */
+    tmp = (ModelState *)malloc(sizeof *tmp);
+    if (!tmp) {
         log_error(comp, "%s: out of memory", MODEL_NAME);
         return finish(comp, fmi2Error);
     }
-    memcpy(st, serializedState + sizeof h, sizeof *st);
+    memcpy(tmp, serializedState + sizeof h, sizeof *tmp);
+    if (!check_state(comp, tmp)) {
+        free(tmp);
+        return finish(comp, fmi2Error);
+    }
+    if (*FMUstate) {
+        st = (ModelState *)*FMUstate;
+        *st = *tmp;
+        free(tmp);
+    } else {
+        st = tmp;
+    }
     *FMUstate = st;
     return fmi2OK;
 }
@@ -900,7 +1091,7 @@ static fmi2Status rk4(ModelInstance *comp, double h) {
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     ModelInstance *comp = (ModelInstance *)c;
-    double t_end, h_sub;
+    double t_end, h_sub, n_sub;
     long n;
     (void)noSetFMUStatePriorToCurrentPoint;
     CHECK("fmi2DoStep", ST_STEP_COMPLETE);
@@ -919,11 +1110,25 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                   MODEL_NAME, currentCommunicationPoint, comp->s.time);
         return finish(comp, fmi2Error);
     }
-    if (comp->dirty && update(comp) != fmi2OK) return finish(comp, fmi2Error);
     t_end = currentCommunicationPoint + communicationStepSize;
+    if (comp->stop_time_defined && t_end > comp->stop_time + time_eps(comp->stop_time)) {
+        log_error(comp,
+                  "%s: fmi2DoStep: the step from t = %.12g by %.12g ends at %.12g, after the "
+                  "stopTime = %.12g of fmi2SetupExperiment",
+                  MODEL_NAME, currentCommunicationPoint, communicationStepSize, t_end,
+                  comp->stop_time);
+        return finish(comp, fmi2Error);
+    }
+    if (comp->dirty && update(comp) != fmi2OK) return finish(comp, fmi2Error);
     /* equal sub-steps no longer than h_int; time events cut them */
-    n = (long)ceil(communicationStepSize / R(h_int) - 1e-9);
-    if (n < 1) n = 1;
+    n_sub = ceil(communicationStepSize / R(h_int) - 1e-9);
+    if (!(n_sub <= MAX_SUBSTEPS)) {
+        log_error(comp, "%s: fmi2DoStep: communicationStepSize = %g would take %.3g sub-steps of "
+                  "h_int = %g (at most %g in one step)", MODEL_NAME, communicationStepSize,
+                  n_sub, R(h_int), MAX_SUBSTEPS);
+        return finish(comp, fmi2Error);
+    }
+    n = n_sub < 1.0 ? 1 : (long)n_sub;
     h_sub = communicationStepSize / (double)n;
     comp->s.time = currentCommunicationPoint;
     while (comp->s.time < t_end - time_eps(t_end)) {

@@ -25,6 +25,7 @@ typedef struct {
     int next_event_defined;
     int initialized; /* states hold an initialized value */
     int states_changed; /* the model changed continuous states at an event (ME must re-read) */
+    int machine_state; /* InstanceState when the state was stored (fmi2GetFMUstate) */
     /* Co-Simulation input extrapolation (fmi2SetRealInputDerivatives, first order):
      * within a step an input with a derivative is u(t) = u_set + du (t - t_set) */
     double u_set[N_REALS];
@@ -51,14 +52,16 @@ typedef struct ModelInstance {
     char *instance_name;
     char *resource_location;
     fmi2CallbackFunctions cb;
-    int logging_on;
-    unsigned log_mask;
+    unsigned log_mask; /* enabled log categories (LOG_EVENTS | LOG_WARNING | LOG_ERROR | LOG_ALL) */
     double start_time;
     double stop_time;
     int stop_time_defined;
     int dirty; /* outputs/derivatives must be recomputed before they are read */
     void *res; /* the model's constant data (e.g. parsed resource files); not part of the state */
 } ModelInstance;
+
+/* the log categories of modelDescription.xml, one bit each */
+enum { LOG_EVENTS = 1u << 0, LOG_WARNING = 1u << 1, LOG_ERROR = 1u << 2, LOG_ALL = 1u << 3 };
 
 /* storage accessors for model code: R(x) is the Real named x, RA(x, k) element k (0-based) */
 #define R(name) (comp->s.r[IR_##name])
@@ -86,6 +89,11 @@ fmi2Status model_derivatives(ModelInstance *comp);
 fmi2Status model_outputs(ModelInstance *comp);
 /* Discrete update at a time event (comp->s.time == next_event_time); may set the next one. */
 fmi2Status model_event(ModelInstance *comp);
+/* Check the model's own data (s->d) of a state that came from outside the FMU
+ * (fmi2DeSerializeFMUstate) before it is used: every size, index and flag it holds must be in
+ * range, every number finite.  The runtime has checked the rest of *s.  Returns 1 if s->d is
+ * a state the model can run from; else logs what is wrong (log_error) and returns 0. */
+int model_check_state(ModelInstance *comp, const ModelState *s);
 
 /* ---- services for models ---- */
 void log_error(ModelInstance *comp, const char *fmt, ...)
@@ -94,6 +102,11 @@ void log_error(ModelInstance *comp, const char *fmt, ...)
 #endif
     ;
 void log_event(ModelInstance *comp, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+void log_warning(ModelInstance *comp, const char *fmt, ...)
 #if defined(__GNUC__)
     __attribute__((format(printf, 2, 3)))
 #endif

@@ -170,8 +170,63 @@ FLAT_RUNS["InverterGenerator"] = flat_run_ig
 # ---------------------------------------------------------------------------------------------
 
 
-def flat_run_supervisor(interface: str = "CoSimulation", stop: float = 10.0) -> FlatResult:
-    """Flat run of the Supervisor: nominal speeds, no NR signal, default (zero) FFC filters.
+#: the Supervisor's flat-run case: SGs of unequal inertia and rating (M_g, S_rated_g) whose
+#: speeds are off nominal by +-SUPERVISOR_FLAT_DEV / (M_g S_rated_g), so that only the weighted
+#: centre of inertia (13) is exactly nominal, and constant FFC gains (S_jg(s) = b_g, H_ji(s) =
+#: h_i, order 0) on an NR signal held at 1 in slot 1, so that every dFR is non-zero
+SUPERVISOR_FLAT_M = (2.0, 3.0, 1.5, 2.5)
+SUPERVISOR_FLAT_S_RATED = (0.42, 0.30, 0.50, 0.35)
+SUPERVISOR_FLAT_DEV = 0.01
+
+
+def supervisor_flat_case(omega: list[float] | None = None) -> tuple[dict, dict[str, float]]:
+    """Start values of the Supervisor's flat run and the outputs it must hold.
+
+    Parameters
+    ----------
+    omega : list of float, optional
+        SG speeds to use instead of the COI-balanced ones (a case that must fail).
+
+    Returns
+    -------
+    start : dict
+        Start values (weights, speeds, FFC gains, NR signal).
+    expected : dict
+        ``{output name: value}``: ``df`` = 0 by (13), ``dFR_sg[g]`` = b_g, ``dFR_ig[i]`` = h_i.
+    """
+    sv = fmus.start_values("Supervisor")
+    g = sum(1 for n in sv if n.startswith("alpha["))
+    i = sum(1 for n in sv if n.startswith("beta["))
+    m = [SUPERVISOR_FLAT_M[k % len(SUPERVISOR_FLAT_M)] for k in range(g)]
+    sr = [SUPERVISOR_FLAT_S_RATED[k % len(SUPERVISOR_FLAT_S_RATED)] for k in range(g)]
+    w = [a * b for a, b in zip(m, sr, strict=True)]
+    sign = [1.0 if k % 2 == 0 else -1.0 for k in range(g)]
+    if g % 2:  # an odd count: the last one balances the others
+        sign[-1] = 0.0
+    speeds = omega or [1.0 + sign[k] * SUPERVISOR_FLAT_DEV / w[k] for k in range(g)]
+    b = [0.01 * (k + 1) for k in range(g)]
+    h = [0.02 * (k + 1) for k in range(i)]
+    start = {f"M[{k + 1}]": m[k] for k in range(g)}
+    start |= {f"S_rated[{k + 1}]": sr[k] for k in range(g)}
+    start |= {f"omega[{k + 1}]": speeds[k] for k in range(g)}
+    start |= {f"S_num[1,{k + 1},1]": b[k] for k in range(g)}
+    start |= {f"H_num[1,{k + 1},1]": h[k] for k in range(i)}
+    start["nr[1]"] = 1.0
+    expected = {"df": 0.0}
+    expected |= {f"dFR_sg[{k + 1}]": b[k] for k in range(g)}
+    expected |= {f"dFR_ig[{k + 1}]": h[k] for k in range(i)}
+    return start, expected
+
+
+def flat_run_supervisor(
+    interface: str = "CoSimulation", stop: float = 10.0, omega: list[float] | None = None
+) -> FlatResult:
+    """Flat run of the Supervisor (:func:`supervisor_flat_case`): speeds whose weighted centre
+    of inertia is nominal although no single speed is, and constant FFC gains on a held NR
+    signal.  The SFC must stay at rest (df = 0 by (13)) and every dFR at its FFC gain.
+
+    A wrong COI weighting integrates in the SFC and moves every dFR; a wrong FFC path moves
+    them at once: the run can fail (``omega`` gives it speeds that must fail).
 
     Parameters
     ----------
@@ -179,18 +234,20 @@ def flat_run_supervisor(interface: str = "CoSimulation", stop: float = 10.0) -> 
         FMI interface to simulate.
     stop : float
         Length of the run (s); the SFC samples every T_s = 0.5 s on the way.
+    omega : list of float, optional
+        SG speeds instead of the COI-balanced ones.
 
     Returns
     -------
     FlatResult
-        Largest magnitude of the COI deviation and of every DG's dFR reference.
+        Largest |df| and largest deviation of any dFR from its FFC gain.
     """
-    g = sum(1 for n in fmus.start_values("Supervisor") if n.startswith("alpha["))
-    i = sum(1 for n in fmus.start_values("Supervisor") if n.startswith("beta["))
-    names = [f"dFR_sg[{k}]" for k in range(1, g + 1)] + [f"dFR_ig[{k}]" for k in range(1, i + 1)]
+    start, expected = supervisor_flat_case(omega)
+    names = [n for n in expected if n != "df"]
     res = simulate_fmu(
         str(fmus.fmu_path("Supervisor")),
         fmi_type=interface,
+        start_values=start,
         stop_time=stop,
         step_size=1e-3,
         output_interval=1e-2,
@@ -202,9 +259,9 @@ def flat_run_supervisor(interface: str = "CoSimulation", stop: float = 10.0) -> 
         interface,
         {
             "df [pu]": float(np.max(np.abs(res["df"]))),
-            "dFR [pu]": float(max(np.max(np.abs(res[n])) for n in names)),
+            "dFR - FFC gain [pu]": float(max(np.max(np.abs(res[n] - expected[n])) for n in names)),
         },
-        {"df [pu]": 1e-15, "dFR [pu]": 1e-15},
+        {"df [pu]": 1e-14, "dFR - FFC gain [pu]": 1e-12},
     )
 
 

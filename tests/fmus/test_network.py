@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmi_driver import ERROR, OK, Driver
+from fmi_driver import ERROR, OK, Driver, declared_dependencies, outputs_across_a_set
 from fmpy import extract
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -418,9 +418,11 @@ def test_pv_on_a_dead_node_injects_nothing(mg, tmp_path, unzipped):
         n.free()
 
 
-def test_low_voltage_loads_become_constant_impedance(mg, net):
-    """Heavy overload drives voltages below V_lo: the solve converges, loads follow Z."""
+def test_low_voltage_loads_become_constant_impedance(mg, pfs, net):
+    """Heavy overload drives voltages below V_lo: the solve converges, loads follow Z; back at
+    load_scale 1 the instance returns to the pandapower solution of the post-fault case."""
     v_lo = 0.7
+    vm0 = net.vmag()
     for scale in (2.0, 4.0, 6.0, 8.0, 12.0):
         assert net.set_reals({"load_scale": scale}) == OK
         vm = net.vmag()
@@ -428,9 +430,23 @@ def test_low_voltage_loads_become_constant_impedance(mg, net):
         assert abs(net.scalar("P_load") - p) < 1e-12 and abs(net.scalar("Q_load") - q) < 1e-12
         assert abs(net.p_dg().sum() - net.scalar("P_load") - net.scalar("P_loss")) < 1e-9
     assert np.min(vm[vm > 0]) < v_lo  # the regime was reached
-    # back to the base case: the same solution as before
+    # back to the base case: the solution before the overloads, which is pandapower's
     net.set_reals({"load_scale": 1.0})
-    assert net.scalar("P_load") == pytest.approx(0.6039726289, abs=1e-8)
+    assert np.max(np.abs(net.vmag() - vm0)) < 1e-9
+    assert abs(net.scalar("P_load") - pfs[0].p_load) < TOL
+    assert abs(net.scalar("Q_load") - pfs[0].q_load) < TOL
+
+
+def test_dg_currents_feed_through_to_the_voltages(mg, net):
+    """Direct feedthrough in the C code, as declared: a change of one DG's current between
+    two fmi2GetReal calls, without a step, moves every DG terminal voltage and node voltage
+    of its island (the master evaluates the Network this way)."""
+    before, after = outputs_across_a_set(net.d, {"I_re[1]": net.d.get("I_re[1]") + 0.02})
+    moved = [n for n in before if after[n] != before[n]]
+    assert "V_re[1]" in moved and "V_im[1]" in moved, moved
+    assert sum(n.startswith("Vmag[") for n in moved) >= 5, moved
+    deps = declared_dependencies(net.d)
+    assert all(deps[n] is None or "I_re[1]" in deps[n] for n in moved), moved
 
 
 # ------------------------------------------------------------------ parameters and solver

@@ -225,6 +225,22 @@ def test_flat_run_registered():
         assert r.ok, r.drift
 
 
+def test_flat_run_can_fail():
+    """The flat run's outputs are not zero by construction: every dFR holds its FFC gain,
+    and speeds that only an unweighted mean calls nominal (the COI (13) weighs by M S_rated)
+    move the SFC and fail the run."""
+    from orchestrator.microgrid import checks
+
+    start, expected = checks.supervisor_flat_case()
+    assert min(abs(v) for k, v in expected.items() if k != "df") > 0.005
+    w = [start[f"M[{k}]"] * start[f"S_rated[{k}]"] for k in range(1, 5)]
+    assert len(set(w)) == 4  # unequal weights: the weighting matters
+    omega = [1.0 + 0.01, 1.0 - 0.01, 1.0 + 0.01, 1.0 - 0.01]  # unweighted mean 1
+    r = checks.flat_run_supervisor("CoSimulation", stop=2.0, omega=omega)
+    assert not r.ok, r.drift
+    assert r.drift["df [pu]"] > 1e-4, r.drift
+
+
 # ------------------------------------------------------- frequency-deviation path
 
 
