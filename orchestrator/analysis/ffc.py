@@ -49,7 +49,23 @@ __all__ = [
     "nominal_dpl",
     "FfcCoefficients",
     "design_coefficients",
+    "design_key",
 ]
+
+
+def _one_blas_thread():
+    """A context in which the BLAS/LAPACK libraries loaded so far (numpy's, scipy's,
+    slycot's OpenBLAS) run on one thread.
+
+    The design's matrices are small (about 100 states): OpenBLAS's threads only cost there,
+    and on a loaded 2-core machine a threaded ``control.balred`` measured 1.3 to 2.5 s
+    against 0.04 s on one thread (two reductions of a 91-state model).
+    """
+    import control  # noqa: F401  (loads scipy's and slycot's BLAS before the limit)
+    import slycot  # noqa: F401
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 @cache
@@ -118,13 +134,14 @@ def reduced_p(om: OperationModel, order: int = 4) -> tuple[control.StateSpace, f
     """
     import control
 
-    full = _without_rotation(om)
-    if order == 0:
-        red = control.ss([], [], [], [[float(full.dcgain())]])
-    else:
-        red = control.balred(full, order, method="matchdc")
-    w = np.logspace(-3, 3, 400)
-    err = np.max(np.abs(full(1j * w).ravel() - red(1j * w).ravel()))
+    with _one_blas_thread():
+        full = _without_rotation(om)
+        if order == 0:
+            red = control.ss([], [], [], [[float(full.dcgain())]])
+        else:
+            red = control.balred(full, order, method="matchdc")
+        w = np.logspace(-3, 3, 400)
+        err = np.max(np.abs(full(1j * w).ravel() - red(1j * w).ravel()))
     return red, float(err)
 
 
@@ -353,6 +370,11 @@ def design_coefficients(
 
 
 def _design(model, before, after, case, load_model, order, error, label) -> FfcDesignResult:
+    with _one_blas_thread():
+        return _design_in(model, before, after, case, load_model, order, error, label)
+
+
+def _design_in(model, before, after, case, load_model, order, error, label) -> FfcDesignResult:
     import control
 
     if load_model == "network":

@@ -60,6 +60,7 @@ import re
 import struct
 import sys
 import tempfile
+import weakref
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -130,12 +131,22 @@ def _feed(h, obj: Any) -> None:
             _feed(h, k)
             _feed(h, v)
     elif dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        frozen = type(obj).__dataclass_params__.frozen
+        memo = _FROZEN.get(id(obj)) if frozen else None
+        if memo is not None and memo[0]() is obj:
+            h.update(memo[1])
+            return
+        sub = hashlib.sha256()
         name = f"{type(obj).__module__}.{type(obj).__qualname__}".encode()
         fields = dataclasses.fields(obj)
-        h.update(b"D%d:" % len(name) + name + b"%d:" % len(fields))
+        sub.update(b"D%d:" % len(name) + name + b"%d:" % len(fields))
         for f in fields:
-            _feed(h, f.name)
-            _feed(h, getattr(obj, f.name))
+            _feed(sub, f.name)
+            _feed(sub, getattr(obj, f.name))
+        out = b"D" + sub.digest()
+        h.update(out)
+        if frozen and _immutable(obj):
+            _remember(obj, out)
     elif isinstance(obj, Path):
         raise TypeError(
             f"cache key: a path ({obj}) says nothing of the file's content: use "
@@ -143,6 +154,36 @@ def _feed(h, obj: Any) -> None:
         )
     else:
         raise TypeError(f"cache key: {type(obj).__name__} values have no canonical digest")
+
+
+#: digests of frozen dataclass instances with immutable fields, by identity (weakly held)
+_FROZEN: dict[int, tuple[weakref.ref, bytes]] = {}
+
+
+def _immutable(obj: Any) -> bool:
+    """True when a frozen dataclass instance holds only immutable values (so its digest
+    cannot change while it lives)."""
+    todo = [getattr(obj, f.name) for f in dataclasses.fields(obj)]
+    while todo:
+        x = todo.pop()
+        if x is None or isinstance(x, bool | int | float | complex | str | bytes | np.generic):
+            continue
+        if isinstance(x, tuple):
+            todo.extend(x)
+        elif dataclasses.is_dataclass(x) and type(x).__dataclass_params__.frozen:
+            todo.extend(getattr(x, f.name) for f in dataclasses.fields(x))
+        else:
+            return False
+    return True
+
+
+def _remember(obj: Any, value: bytes) -> None:
+    key = id(obj)
+    try:
+        ref = weakref.ref(obj, lambda _r, key=key: _FROZEN.pop(key, None))
+    except TypeError:  # no weak references (slots): not remembered
+        return
+    _FROZEN[key] = (ref, value)
 
 
 def digest(parts: Any) -> str:
@@ -185,16 +226,22 @@ def source_digest(*modules: Any) -> str:
     """Digest of the source files of modules (objects or dotted names): a code version.
 
     Any edit of those files gives a new digest, so results computed by older code are not
-    served.
+    served.  It is read once per process (the code a process runs is the code it imported).
     """
-    out = []
-    for m in modules:
-        mod = sys.modules[m] if isinstance(m, str) else m
-        path = getattr(mod, "__file__", None)
-        if not path:
-            raise ValueError(f"module {mod.__name__} has no source file")
-        out.append((mod.__name__, file_digest(path)))
-    return digest(out)
+    mods = [sys.modules[m] if isinstance(m, str) else m for m in modules]
+    names = tuple(mod.__name__ for mod in mods)
+    if names not in _SOURCES:
+        out = []
+        for mod in mods:
+            path = getattr(mod, "__file__", None)
+            if not path:
+                raise ValueError(f"module {mod.__name__} has no source file")
+            out.append((mod.__name__, file_digest(path)))
+        _SOURCES[names] = digest(out)
+    return _SOURCES[names]
+
+
+_SOURCES: dict[tuple[str, ...], str] = {}
 
 
 _VERSIONS: dict[str, str | None] = {}

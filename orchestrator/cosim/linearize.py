@@ -17,6 +17,7 @@ Examples
 
 from __future__ import annotations
 
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -74,7 +75,7 @@ def linearize(
     -------
     Linearization
     """
-    md = read_model_description(str(fmu))
+    md, unzip = _opened(fmu)
     if md.modelExchange is None:
         raise ValueError(f"{fmu} has no Model Exchange interface")
     vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -83,7 +84,6 @@ def linearize(
             raise ValueError(f"{Path(fmu).name} has no variable {name!r}")
     states = [d.variable.derivative.name for d in md.derivatives]
     nx, nu, ny = len(states), len(inputs), len(outputs)
-    unzip = extract(str(fmu))
     model = FMU2Model(
         guid=md.guid,
         unzipDirectory=unzip,
@@ -139,6 +139,24 @@ def linearize(
         model.terminate()
         model.freeInstance()
     return Linearization(A, B, C, D, states, list(inputs), list(outputs), x0, u0, y0)
+
+
+#: (path, size, mtime) -> (model description, unzipped folder), one unzip per FMU file
+_OPENED: dict[tuple, tuple] = {}
+
+
+def _opened(fmu: str | Path):
+    """The model description and an unzipped copy of an FMU, made once per process and file
+    version (the folders are removed at exit)."""
+    p = Path(fmu).resolve()
+    st = p.stat()
+    key = (str(p), st.st_size, st.st_mtime_ns)
+    if key not in _OPENED:
+        md = read_model_description(str(p))
+        tmp = tempfile.TemporaryDirectory(prefix="mgcosim_lin_")
+        _OPENED[key] = (md, extract(str(p), tmp.name), tmp)
+    md, unzip, _ = _OPENED[key]
+    return md, unzip
 
 
 def _carray(x):

@@ -106,8 +106,16 @@ def operating_point(
         rating (no operating point the DGs can hold).
     """
     states = tuple(bool(x) for x in states)
-    parts = ("operating point", _code_version(), model, states, float(v_ref), float(tol))
+    parts = operating_point_key(model, states, v_ref, tol)
     return _OP_CACHE.get_or_compute(parts, lambda: _operating_point(model, states, v_ref, tol))
+
+
+def operating_point_key(model, states, v_ref: float = 1.0, tol: float = 1e-10) -> tuple:
+    """Everything :func:`operating_point` is computed from (its cache key parts): the
+    network data, the switch states, ``v_ref``, ``tol`` and the code
+    (:func:`_code_version`)."""
+    states = tuple(bool(x) for x in states)
+    return ("operating point", _code_version(), model, states, float(v_ref), float(tol))
 
 
 def _code_version() -> dict:
@@ -187,9 +195,16 @@ def _norton(kind: str, s_rated: float) -> tuple[float, float]:
     """G_N, B_N of a DG FMU with rating ``s_rated``, read from the FMU after initialization
     (cached by the FMU file's content and the rating)."""
     path = fmus.fmu_path(kind)
-    parts = ("norton", _code_version(), file_digest(path), kind, float(s_rated))
-    g, b = _NORTON_CACHE.get_or_compute(parts, lambda: _read_norton(path, float(s_rated)))
+    g, b = _NORTON_CACHE.get_or_compute(
+        _norton_key(kind, s_rated), lambda: _read_norton(path, float(s_rated))
+    )
     return g, b
+
+
+def _norton_key(kind: str, s_rated: float) -> tuple:
+    """The FMU file (binaries and GUID), the rating and the code."""
+    path = fmus.fmu_path(kind)
+    return ("norton", _code_version(), file_digest(path), kind, float(s_rated))
 
 
 def _read_norton(path: Path, s_rated: float) -> list[float]:
