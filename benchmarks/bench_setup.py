@@ -15,8 +15,10 @@ Three measurements, each in fresh processes:
    pandas, fmpy);
 3. a sweep (``run_sweep``, local pool) of the single-event study cut to one operation,
    over the FFC model error ``e`` and the delay ``dT_d``, with an empty cache and a warm
-   one: the set-up of every run in its worker, from the call of the run to its first step
-   (the first run on each worker, which imports the modules, included).
+   one: the set-up of every run in its worker, from the call of the run to its first step,
+   the first run on each worker included (a worker imports its runner's module,
+   ``benchmarks/bench_setup_runner.py``, which imports what the default runner does, before
+   its first run: that start-up is printed per worker).
 
 The times come from ``orchestrator.cosim.timeline`` marks (``MGCOSIM_TIMELINE``): the parent
 takes the clock just before it starts the process; the child marks each set-up stage; the
@@ -64,17 +66,6 @@ def _hook_first_step() -> None:
             super().__init__(*args, **kwargs)
 
     tqdm.tqdm = _Marked
-
-
-def timed_simulate(scn, out=None, progress=False):
-    """A sweep runner (``bench_setup:timed_simulate``): ``ffc.simulate`` with the marks."""
-    from orchestrator.cosim import timeline
-
-    timeline.mark("run start")
-    _hook_first_step()
-    from orchestrator.analysis import ffc
-
-    return ffc.simulate(scn, out=out, progress=True)  # progress: the bar marks the first step
 
 
 def _child(argv: list[str]) -> int:
@@ -172,8 +163,11 @@ def print_cold(label: str, runs: list[dict[str, float]]) -> float:
     return statistics.median(total)
 
 
-def sweep_setup(cache_dir: Path, work: Path, tag: str, workers: int) -> list[dict]:
-    """A sweep on the local pool; per run: its worker, and its set-up stages."""
+def sweep_setup(
+    cache_dir: Path, work: Path, tag: str, workers: int, prepare: bool = False
+) -> list[dict]:
+    """A sweep on the local pool; per run: its worker, and its set-up stages.  With
+    ``prepare``, the parent computes the runs' set-up first (``ffc.prepare``)."""
     os.environ.pop("MGCOSIM_CACHE", None)
     os.environ["MGCOSIM_CACHE_DIR"] = str(cache_dir)
     log = work / f"{tag}.timeline"
@@ -186,13 +180,23 @@ def sweep_setup(cache_dir: Path, work: Path, tag: str, workers: int) -> list[dic
     base = scenario.load(ROOT / "scenarios" / "single_event.toml")
     base = base.with_changes(case=1, stop_time=5.2, operations=base.operations[:1], decimation=50)
     spec = SweepSpec(base, grid={"e": [-0.4, 0.0, 0.4], "dT_d": [0.0, 0.1]})
+    if prepare:
+        t0 = time.perf_counter()
+        from orchestrator.analysis import ffc
+
+        n = ffc.prepare(r.scenario for r in spec.expand())
+        print(
+            f"\nffc.prepare in the sweep's parent ({n['scenarios']} runs, "
+            f"{len({r.scenario.ffc.error for r in spec.expand()})} FFC designs per operation, "
+            f"imports included): {time.perf_counter() - t0:.3f} s"
+        )
     try:
         df = run_sweep(
             spec,
             work / f"{tag}.sweep",
             workers=workers,
             progress=False,
-            runner="bench_setup:timed_simulate",
+            runner="bench_setup_runner:timed_simulate",
         )
     finally:
         del os.environ["MGCOSIM_TIMELINE"]
@@ -206,6 +210,12 @@ def sweep_setup(cache_dir: Path, work: Path, tag: str, workers: int) -> list[dic
         by_pid.setdefault(pid, []).append((t, e))
     runs = []
     for pid, evs in by_pid.items():
+        marks = {e: t for t, e in evs}
+        if "runner import start" in marks and "runner imported" in marks:
+            print(
+                f"    worker {pid}: start-up import of the runner module (before its first "
+                f"run): {marks['runner imported'] - marks['runner import start']:.3f} s"
+            )
         current: dict | None = None
         for t, e in evs:
             if e == "run start":
@@ -285,6 +295,13 @@ def main(argv: list[str] | None = None) -> int:
         print_sweep(
             f"sweep on {args.sweep_workers} local workers, warm cache",
             sweep_setup(cache, work, "sweep_warm", args.sweep_workers),
+        )
+        print_sweep(
+            f"sweep on {args.sweep_workers} local workers, empty cache, set-up prepared by the "
+            "parent",
+            sweep_setup(
+                work / "sweep_cache_prepared", work, "sweep_prep", args.sweep_workers, True
+            ),
         )
     print(f"\nload average after: {os.getloadavg()[0]:.2f}")
     return 0

@@ -50,6 +50,7 @@ __all__ = [
     "FfcCoefficients",
     "design_coefficients",
     "design_key",
+    "prepare",
 ]
 
 
@@ -412,6 +413,37 @@ def design_for_scenario(scn):
         return res.S, res.H
 
     return ffc_sets
+
+
+def prepare(scenarios) -> dict[str, int]:
+    """Compute (or find in the cache) the set-up of many runs before they start.
+
+    For a sweep's parent process: each run's operating point, Norton admittances and
+    case-1 FFC designs are computed once here and then read from the disk cache by the
+    workers (:mod:`orchestrator.cosim.cache`, shared by the processes of one machine, or
+    of many when ``MGCOSIM_CACHE_DIR`` is on a shared folder), so no worker computes a
+    design or imports python-control.  A scenario the builder refuses is skipped (its run
+    reports the error).
+
+    Parameters
+    ----------
+    scenarios : iterable of orchestrator.microgrid.scenario.Scenario
+
+    Returns
+    -------
+    dict
+        ``{"scenarios": n, "refused": k}``.
+    """
+    from orchestrator.microgrid.scenario import ScenarioError
+
+    n = refused = 0
+    for scn in scenarios:
+        n += 1
+        try:
+            builder.build(scn, sets_for(scn))
+        except (ScenarioError, ValueError, RuntimeError):
+            refused += 1
+    return {"scenarios": n, "refused": refused}
 
 
 def simulate(scn, out=None, progress: bool = False):

@@ -510,3 +510,19 @@ def test_examples(module, monkeypatch):
     monkeypatch.delenv("MGCOSIM_TIMELINE", raising=False)
     res = doctest.testmod(module, optionflags=doctest.ELLIPSIS, verbose=False)
     assert res.attempted > 0 and res.failed == 0
+
+
+def test_prepare_computes_each_design_once(cache_dir):
+    """A sweep's parent prepares its runs: two model errors give two designs per operation;
+    the repeated run and the other delay reuse them; a refused scenario is skipped."""
+    base = scenario.load(SINGLE_EVENT).with_changes(case=1)
+    runs = [
+        base,
+        base.with_changes(communication__delay=0.2),
+        base.with_changes(ffc__error=0.4),
+        base,
+        base.with_changes(start_topology=("TSW4",), operations=base.operations[:1]),
+    ]
+    assert ffc.prepare(runs) == {"scenarios": 5, "refused": 1}
+    assert ffc._DESIGN_CACHE.stats["misses"] == 2 * 2
+    assert len(list((cache_dir / "ffc-design").rglob("*.json"))) == 4
