@@ -927,14 +927,13 @@ class _Worker:
     def run(self, task: dict, timeout: float) -> tuple[str, Any]:
         """Run ``task`` to the end (blocking): ``("done", record)``, ``("timeout", elapsed)``
         (the process was ended) or ``("died", cause)``."""
-        from multiprocessing.connection import wait
-
         self.send(task)
         try:
             while True:
-                left = self.deadline(timeout) - time.monotonic()
-                if left <= 0 or not wait([self.conn], timeout=left):
-                    return self._over_time(timeout)
+                if not _wait([self.conn], self.deadline(timeout)):
+                    if time.monotonic() >= self.deadline(timeout):
+                        return self._over_time(timeout)
+                    continue
                 kind, payload = self.receive()
                 if kind != "start":
                     return kind, payload
@@ -947,6 +946,14 @@ class _Worker:
         if started is None:
             return "died", f"it did not start the run within {WORKER_START_TIMEOUT:g} s"
         return "timeout", time.monotonic() - started
+
+
+def _wait(conns: list, deadline: float) -> list:
+    """The connections ready to read by ``deadline`` (monotonic; ``inf``: none) or within
+    an hour, whichever comes first (an empty list before the deadline is no timeout)."""
+    from multiprocessing.connection import wait
+
+    return wait(conns, timeout=min(max(0.0, deadline - time.monotonic()), 3600.0))
 
 
 def _lost_message(causes: list[str]) -> str:
@@ -978,8 +985,6 @@ class _LocalPool:
         self.workers = workers
 
     def run(self, tasks: list[dict], on_done) -> None:
-        from multiprocessing.connection import wait
-
         todo = collections.deque(tasks)
         pool = [_Worker(f"local:{k}") for k in range(max(1, min(self.workers, len(todo))))]
         causes: dict[str, list[str]] = {}
@@ -1004,7 +1009,7 @@ class _LocalPool:
                             w.send(dict(task, worker=w.label))
                 busy = [w for w in pool if w.task is not None]
                 first = min(w.deadline(w.task["timeout"]) for w in busy)
-                ready = wait([w.conn for w in busy], timeout=max(0.0, first - time.monotonic()))
+                ready = _wait([w.conn for w in busy], first)
                 for w in busy:
                     if any(c is w.conn for c in ready):
                         kind, payload = w.receive()

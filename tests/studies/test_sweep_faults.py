@@ -37,6 +37,8 @@ RESTORATION = ROOT / "scenarios" / "restoration.toml"
 #: the run that hangs (on its first attempt) and the run that kills its worker (every time)
 HANGS, KILLS = 3, 13
 GRID = [1, 2, HANGS, 4, KILLS, 6, 7, 8, 9, 10]
+#: the stand-in runner below, as the worker processes resolve it
+FAULT_RUN = "test_sweep_faults:fault_run"
 
 
 def short_single_event() -> scenario_mod.Scenario:
@@ -119,9 +121,7 @@ def test_a_hung_run_times_out_on_the_local_pool(tmp_path):
     out = tmp_path / "out"
     spec = SweepSpec(short_single_event(), grid={"seed": GRID})
     t0 = time.monotonic()
-    df = run_sweep(
-        spec, out, workers=2, progress=False, run_timeout=2, runner="test_sweep_faults:fault_run"
-    )
+    df = run_sweep(spec, out, workers=2, progress=False, run_timeout=2, runner=FAULT_RUN)
     wall = time.monotonic() - t0
     rec = check_faults(df, out, wall, "local pool")
     # the two attempts of the killing run ran in two different worker processes
@@ -138,14 +138,12 @@ def test_a_hung_run_times_out_on_the_local_pool(tmp_path):
         out,
         workers=2,
         progress=False,
-        runner="test_sweep_faults:fault_run",
+        runner=FAULT_RUN,
         run_timeout=2,
         retry_failed=False,
     )
     assert df2["status"][2] == "failed" and len(attempts(out / "runs" / hung)) == 1
-    df3 = run_sweep(
-        spec, out, workers=2, progress=False, runner="test_sweep_faults:fault_run", run_timeout=2
-    )
+    df3 = run_sweep(spec, out, workers=2, progress=False, runner=FAULT_RUN, run_timeout=2)
     assert df3["status"][2] == "ok" and df3["attempt"][2] == 2
     assert len(attempts(out / "runs" / hung)) == 2
     assert df3["status"][4] == "failed" and df3["attempt"][4] == 4  # two more, both died
@@ -204,6 +202,66 @@ def test_bad_run_timeout_is_refused(tmp_path, value, toml, message):
     with pytest.raises(SweepError, match=re.escape(message)):
         sweep.load_spec(tmp_path / "s.toml")
     assert not (tmp_path / "out").exists()
+
+
+def test_inf_is_no_time_limit(tmp_path):
+    spec = SweepSpec(short_single_event(), grid={"seed": [1, 2]}, run_timeout=math.inf)
+    df = run_sweep(spec, tmp_path / "out", workers=1, progress=False, runner=FAULT_RUN)
+    assert list(df["status"]) == ["ok", "ok"]
+    df = run_sweep(
+        spec, tmp_path / "o2", workers=1, progress=False, runner=FAULT_RUN, run_timeout=1e9
+    )
+    assert list(df["status"]) == ["ok", "ok"]
+    # the Dask task, here outside a Dask worker (its worker is then named by the host)
+    run = spec.expand()[0]
+    task = {
+        "id": run.id,
+        "name": run.name,
+        "fields": run.fields,
+        "scenario": run.scenario,
+        "fingerprint": run.fingerprint,
+        "run_dir": str(tmp_path / "o3" / run.id),
+        "runner": FAULT_RUN,
+        "timeout": math.inf,
+        "started": 0,
+    }
+    rec = sweep.dask_run(task)
+    assert rec["status"] == "ok" and rec["attempt"] == 1 and rec["pid"] != os.getpid()
+    stored = json.loads((tmp_path / "o3" / run.id / "metrics.json").read_text())
+    assert sweep.dask_run(task) == stored  # stored by this sweep: not run again
+    assert len(attempts(tmp_path / "o3" / run.id)) == 1
+
+
+def test_a_run_is_not_started_a_third_time_in_a_sweep(tmp_path):
+    """Dask reschedules the runs of a lost worker (up to allowed-failures = 3 times): a
+    run already started twice in this sweep is recorded failed instead, naming the workers."""
+    run = SweepSpec(short_single_event(), grid={"seed": [1]}).expand()[0]
+    run_dir = tmp_path / run.id
+    run_dir.mkdir()
+    (run_dir / "attempts.log").write_text(
+        "2026-01-01T00:00:00 start host=h pid=1 worker=tcp://127.0.0.1:1\n" * 2
+    )
+    task = {
+        "id": run.id,
+        "name": run.name,
+        "fields": run.fields,
+        "scenario": run.scenario,
+        "fingerprint": run.fingerprint,
+        "run_dir": str(run_dir),
+        "runner": FAULT_RUN,
+        "timeout": 10.0,
+        "started": 0,
+    }
+    rec = sweep.dask_run(task)
+    assert rec["status"] == "failed" and rec["error"]["type"] == "WorkerDied"
+    assert rec["error"]["message"] == (
+        "the worker process died running it, twice "
+        "(its worker tcp://127.0.0.1:1 was lost; its worker tcp://127.0.0.1:1 was lost)"
+    )
+    assert len(attempts(run_dir)) == 2 and rec["attempt"] == 2  # not started again
+    # a run started twice before this sweep (started = 2) does run
+    rec = sweep.dask_run(dict(task, started=2))
+    assert rec["status"] == "ok" and rec["attempt"] == 3
 
 
 def test_the_default_timeout_is_stated_and_scales_with_the_run():
@@ -390,7 +448,7 @@ def test_a_hung_run_times_out_on_a_dask_cluster(dask_cluster, tmp_path):
         scheduler=dask_cluster.address,
         progress=False,
         run_timeout=2,
-        runner="test_sweep_faults:fault_run",
+        runner=FAULT_RUN,
     )
     wall = time.monotonic() - t0
     rec = check_faults(df, out, wall, "Dask cluster")
