@@ -269,23 +269,39 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=3, help="cold runs of each kind")
     ap.add_argument("--sweep-workers", type=int, default=2, help="workers of the sweep")
     ap.add_argument("--no-sweep", action="store_true", help="only the cold runs")
+    ap.add_argument("--no-cold", action="store_true", help="only the sweeps")
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="bench_setup_"))
     print(f"CPUs: {os.cpu_count()}; load average {os.getloadavg()[0]:.2f}; work folder {work}")
+    # the processes keep their compiled bytecode (in the work folder, not the source tree),
+    # as an installed package has it; one process compiles it before the measurements
+    os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+    os.environ["PYTHONPYCACHEPREFIX"] = str(work / "pycache")
+    subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import orchestrator.cli, orchestrator.studies.runner, "
+            "orchestrator.studies.sweep, orchestrator.analysis.ffc",
+        ],
+        env=_env(),
+        check=True,
+    )
     fl = sorted(floor(work) for _ in range(args.repeat))
     print(
         f"floor (python + numpy + pandas + fmpy, import of the master): "
         f"{fl[len(fl) // 2]:.3f} s (median of {len(fl)})"
     )
     empty, warm, off = [], [], []
-    for k in range(args.repeat):
+    for k in range(0 if args.no_cold else args.repeat):
         cache = work / f"cache{k}"
         empty.append(cold_run(cache, work, f"empty{k}"))
         warm.append(cold_run(cache, work, f"warm{k}"))
         off.append(cold_run(None, work, f"off{k}"))
-    print_cold("cold `mgcosim run single_event --case 1`, disk cache off (reference)", off)
-    print_cold("cold `mgcosim run single_event --case 1`, empty cache", empty)
-    print_cold("cold `mgcosim run single_event --case 1`, warm cache", warm)
+    if not args.no_cold:
+        print_cold("cold `mgcosim run single_event --case 1`, disk cache off (reference)", off)
+        print_cold("cold `mgcosim run single_event --case 1`, empty cache", empty)
+        print_cold("cold `mgcosim run single_event --case 1`, warm cache", warm)
     if not args.no_sweep:
         cache = work / "sweep_cache"
         print_sweep(

@@ -12,6 +12,8 @@ from orchestrator.cosim import timeline
 
 timeline.mark("runner import start")
 
+import tqdm  # noqa: E402  (the bar that marks the first step: start-up, not the run)
+
 from orchestrator.analysis import ffc  # noqa: E402
 
 timeline.mark("runner imported")
@@ -19,8 +21,6 @@ timeline.mark("runner imported")
 
 def _hook_first_step() -> None:
     """Mark "first step" when the master creates its progress bar (just before stepping)."""
-    import tqdm
-
     if getattr(tqdm.tqdm, "_mgcosim_marks", False):
         return
 
