@@ -89,3 +89,30 @@ endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/Supervisor/model.toml)
   add_fmu(Supervisor)
 endif()
+
+# The compiled co-simulation core (fmus/core/): one shared library that is the engine of
+# Master(engine="compiled") and the binary of every system FMU.  It goes beside the FMUs
+# (mgcore.so) with its sources (mgcore_src/, shipped in source-code system FMUs).
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/core/mgcore.c)
+  set(CORE_SRC ${CMAKE_CURRENT_SOURCE_DIR}/core)
+  set(CORE_SOURCES ${CORE_SRC}/mgcore.c ${CORE_SRC}/mgcore_fmi2.c)
+  set(CORE_SHIPPED ${CORE_SOURCES} ${CORE_SRC}/mgcore.h ${CORE_SRC}/mgcore_impl.h
+      ${CORE_SRC}/mgcore_run.c ${CORE_SRC}/README.md ${FMI2_HEADERS})
+  add_library(mgcore SHARED ${CORE_SOURCES})
+  target_include_directories(mgcore PRIVATE ${CORE_SRC} ${FMU_COMMON}/fmi2)
+  target_compile_options(mgcore PRIVATE -Wall -Wextra -Wpedantic -Werror)
+  target_link_libraries(mgcore PRIVATE ${CMAKE_DL_LIBS})
+  set_target_properties(mgcore PROPERTIES PREFIX "" SUFFIX ".so" C_STANDARD 99
+                                          C_STANDARD_REQUIRED ON C_VISIBILITY_PRESET hidden)
+  if(FMU_SANITIZE)
+    target_compile_options(mgcore PRIVATE -fsanitize=${FMU_SANITIZE} -fno-omit-frame-pointer -g)
+    target_link_options(mgcore PRIVATE -fsanitize=${FMU_SANITIZE})
+  endif()
+  add_custom_command(TARGET mgcore POST_BUILD
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${FMU_OUTPUT_DIR}/mgcore_src
+    COMMAND ${CMAKE_COMMAND} -E copy $<TARGET_FILE:mgcore> ${FMU_OUTPUT_DIR}/
+    COMMAND ${CMAKE_COMMAND} -E copy ${CORE_SHIPPED} ${FMU_OUTPUT_DIR}/mgcore_src/
+    COMMENT "Copying the core beside the FMUs")
+  install(TARGETS mgcore LIBRARY DESTINATION orchestrator/_built)
+  install(FILES ${CORE_SHIPPED} DESTINATION orchestrator/_built/mgcore_src)
+endif()

@@ -64,6 +64,8 @@ def _run(args: argparse.Namespace) -> int:
         changes["step"] = args.step
     if args.stop is not None:
         changes["stop_time"] = args.stop
+    if args.engine is not None:
+        changes["engine"] = args.engine
     if changes:
         scn = scn.with_changes(**changes)
     result = runner.run_scenario(scn, args.out, progress=not args.no_progress)
@@ -144,6 +146,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--delay", type=float, help="override the FFC delay dT_d [s]")
     r.add_argument("--step", type=float, help="override the communication step h [s]")
     r.add_argument("--stop", type=float, help="override the stop time [s]")
+    r.add_argument(
+        "--engine",
+        choices=["compiled", "python"],
+        help="the loop that steps the FMUs: the compiled core (the default) or the Python "
+        "reference loop (same results)",
+    )
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.set_defaults(func=_run)
 

@@ -18,23 +18,31 @@ Two orderings (DESIGN.md section 4):
     solved at the communication point itself.  A cycle of zero-delay feedthrough is an
     algebraic loop and is refused.
 
-The hot path uses fmpy's raw ctypes functions on pre-allocated buffers.
+Two engines, one algorithm (DESIGN.md section 8):
+
+``"compiled"`` (the default)
+    The core in C (``fmus/core/``, :mod:`orchestrator.cosim.core`): it loads the FMUs'
+    binaries and does the whole step loop; set-up stays here and reaches it as data.
+``"python"``
+    The loop below, on fmpy's raw ctypes functions with pre-allocated buffers: the
+    reference, and for FMUs the core cannot take.
+
+Both make the same FMI calls with the same values in the same order, so their results
+agree to the last bit (``tests/cosim/test_engines.py``).  The data types live in
+:mod:`orchestrator.cosim.system` and are re-exported here.
 """
 
 from __future__ import annotations
 
 import ctypes
-import json
 import math
 import time as _time
 from collections import deque
-from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from fmpy import extract, read_model_description
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -45,7 +53,24 @@ from fmpy.fmi2 import (
     fmi2StepFinishedTYPE,
 )
 
-from orchestrator.cosim.delays import DelayLine, LinkModel
+from orchestrator.cosim import core
+from orchestrator.cosim.delays import DelayLine
+from orchestrator.cosim.system import (
+    STATUS,
+    Component,
+    Connection,
+    Delivery,
+    Event,
+    Result,
+    RotatingInput,
+    Signal,
+    SimulationError,
+    feedthrough_inputs,
+    record_mask,
+    time_grid,
+    unit_info,
+    write_result,
+)
 
 __all__ = [
     "Component",
@@ -64,8 +89,8 @@ __all__ = [
 ]
 
 ORDERINGS = ("jacobi", "feedthrough")
-ENGINES = ("python",)
-_STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal"}
+ENGINES = ("compiled", "python")
+_STATUS = STATUS
 
 _libc = ctypes.CDLL(None)
 _libc.calloc.restype = ctypes.c_void_p
@@ -73,140 +98,15 @@ _libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
 _libc.free.argtypes = [ctypes.c_void_p]
 
 
-@dataclass
-class Component:
-    """One FMU instance of the system."""
-
-    name: str
-    fmu: Path
-    start: dict[str, float | bool] = field(default_factory=dict)
-
-
-@dataclass
-class Connection:
-    """An output of one component feeding an input of another."""
-
-    src: str
-    src_var: str
-    dst: str
-    dst_var: str
-    link: LinkModel = field(default_factory=LinkModel)
-
-
-@dataclass(order=True)
-class Event:
-    """A value set on a component's variable at an exact time (input or tunable parameter).
-
-    ``variable`` may also be a dict ``{name: value}`` of variables of one type, set in one
-    FMI call (``value`` is then ignored).  Events at the same time apply in list order.
-    """
-
-    time: float
-    component: str = field(compare=False)
-    variable: str | dict = field(compare=False)
-    value: float | bool | None = field(compare=False, default=None)
-
-
-@dataclass
-class Delivery:
-    """Events sent together over a link at ``t_send`` (a packet): they apply at its
-    arrival ``link.arrive(t_send, extra)``, ``extra`` being the link's seeded jitter draw
-    for this packet.  ``events`` carry that arrival as their time."""
-
-    link: LinkModel
-    t_send: float
-    extra: float
-    events: list[Event]
-
-    @property
-    def arrival(self) -> float:
-        """When the events apply."""
-        return self.link.arrive(self.t_send, self.extra)
-
-
-@dataclass
-class Signal:
-    """A continuous external input, ``function(t)`` evaluated at every communication point."""
-
-    component: str
-    variable: str
-    function: Callable[[float], float]
-
-
-@dataclass
-class RotatingInput:
-    """A phasor input (re, im) that turns at ``omega_b * rate`` rad/s between communication
-    points, ``rate`` being the output ``rate_source`` (for example the COI frequency deviation
-    in pu).  The master passes the phasor's time derivative with
-    ``fmi2SetRealInputDerivatives`` so the FMU extrapolates it within the step
-    (canInterpolateInputs): a phasor held in a frame fixed at f0 while the system runs off f0
-    would lag by omega_b * df * h at the end of each step."""
-
-    component: str
-    re: str
-    im: str
-    rate_source: tuple[str, str]
-    omega_b: float
-
-
-class SimulationError(RuntimeError):
-    """An FMU call failed: names the component, the call, the time and the status."""
-
-    def __init__(self, component: str, call: str, time: float, status: int, message: str):
-        self.component, self.call, self.time, self.status = component, call, time, status
-        self.message = message
-        super().__init__(
-            f"{component}: {call} at t = {time:.6f} s returned {_STATUS.get(status, status)}"
-            + (f": {message}" if message else "")
-        )
-
-    def to_dict(self) -> dict:
-        return {
-            "component": self.component,
-            "call": self.call,
-            "time": self.time,
-            "status": _STATUS.get(self.status, str(self.status)),
-            "message": self.message,
-        }
-
-
-@dataclass
-class Result:
-    """What a run produced: recorded values (time index), and the error if it failed."""
-
-    data: pd.DataFrame
-    error: SimulationError | None
-    steps: int
-    wall_time: float
-    #: what the system's builder wants the run's summary to show (``Master(notes=...)``)
-    notes: dict = field(default_factory=dict)
-
-    @property
-    def ok(self) -> bool:
-        return self.error is None
-
-
-_UNZIPPED: dict[str, str] = {}
-
-
 class _Unit:
     """One FMU instance behind raw ctypes calls."""
 
     def __init__(self, comp: Component):
         self.name = comp.name
-        path = str(comp.fmu)
-        if not Path(path).is_file():
-            raise ValueError(f"component {comp.name}: FMU file {path} does not exist")
-        try:
-            self.md = read_model_description(path)
-        except Exception as exc:  # fmpy raises several kinds for a broken archive
-            raise ValueError(f"component {comp.name}: {path} is not a valid FMU: {exc}") from exc
-        if self.md.coSimulation is None:
-            raise ValueError(f"component {comp.name}: {path} has no Co-Simulation interface")
-        if path not in _UNZIPPED:
-            _UNZIPPED[path] = extract(path)
-        self.unzip = _UNZIPPED[path]
-        self.vars = {v.name: v for v in self.md.modelVariables}
+        info = unit_info(comp.name, comp.fmu)
+        self.md = info.md
+        self.unzip = info.unzip
+        self.vars = info.variables
         self.log: deque[str] = deque(maxlen=20)
         self.fmu = FMU2Slave(
             guid=self.md.guid,
@@ -223,7 +123,8 @@ class _Unit:
         self.raw = raw
 
         def logger(env, name, status, category, message):
-            self.log.append(message.decode(errors="replace"))
+            # the message is a printf format (FMI 2.0); without arguments "%%" is a "%"
+            self.log.append(message.decode(errors="replace").replace("%%", "%"))
 
         cb = fmi2CallbackFunctions()
         cb.logger = fmi2CallbackLoggerTYPE(logger)
@@ -306,12 +207,7 @@ class _Unit:
 
     def feedthrough_inputs(self, output: str) -> set[str] | None:
         """Inputs the output depends on directly; None means all of them."""
-        for unknown in self.md.outputs:
-            if unknown.variable.name == output:
-                if unknown.dependencies is None:
-                    return None
-                return {d.name for d in unknown.dependencies if d.causality == "input"}
-        return None  # a local or parameter read for recording: treat as feedthrough
+        return feedthrough_inputs(self.md, output)
 
     def free(self) -> None:
         if self.c:
@@ -439,11 +335,14 @@ class Master:
         Show a progress bar on the terminal (stderr).
     rotating_inputs : sequence of RotatingInput, optional
         Phasor inputs whose derivative is sent every step (input extrapolation).
-    engine : {"python"}
-        The loop that steps the FMUs.
+    engine : {"compiled", "python"}
+        The loop that steps the FMUs: the compiled core (default) or the Python loop (the
+        reference).  Same calls, same results.
     notes : dict, optional
         Copied into every :class:`Result` (counts the system's builder reports, for
         example deliveries dropped because they arrive after the stop time).
+    profile : bool
+        Time every FMU call (compiled engine): :attr:`Result.profile` holds the "FMU floor".
 
     Examples
     --------
@@ -466,13 +365,15 @@ class Master:
         signals: Sequence[Signal] = (),
         progress: bool = False,
         rotating_inputs: Sequence[RotatingInput] = (),
-        engine: str = "python",
+        engine: str = "compiled",
         notes: dict | None = None,
+        profile: bool = False,
     ):
         if engine not in ENGINES:
             raise ValueError(f"engine = {engine!r} must be one of {ENGINES}")
         self.engine = engine
         self.notes = dict(notes or {})
+        self.profile = bool(profile)
         if not (math.isfinite(step) and step > 0):
             raise ValueError(f"step = {step!r} must be finite and > 0")
         if ordering not in ORDERINGS:
@@ -521,14 +422,7 @@ class Master:
 
     def _build(self) -> None:
         """Allocate the bus and compile the per-step call plan."""
-        record = self._record
-        if record is None:
-            record = [
-                (n, v.name)
-                for n, u in self.units.items()
-                for v in u.md.modelVariables
-                if v.causality == "output" and v.type == "Real"
-            ]
+        record = self._record_list()
         for comp, var in record:
             if comp not in self.units:
                 raise ValueError(f"record: unknown component {comp!r}")
@@ -703,25 +597,6 @@ class Master:
                 )
         return plan
 
-    def _time_grid(self, t0: float, t1: float, events: Iterable[Event]) -> np.ndarray:
-        n = int(math.floor((t1 - t0) / self.step + 1e-9))
-        # t0 + k h on an integer-nanosecond clock when h and t0 are whole nanoseconds (as
-        # libcosim's): every point is the double nearest the exact time, not an
-        # accumulated product, so k h and the step sizes are those of other masters
-        h_ns, t0_ns = self.step * 1e9, t0 * 1e9
-        if abs(h_ns - round(h_ns)) <= 1e-6 * h_ns and abs(t0_ns - round(t0_ns)) <= 1e-6:
-            grid = (round(t0_ns) + round(h_ns) * np.arange(n + 1, dtype=np.int64)) / 1e9
-        else:
-            grid = t0 + self.step * np.arange(n + 1)
-        if grid[-1] < t1 - 1e-9 * self.step:
-            grid = np.append(grid, t1)
-        extra = [e.time for e in events if t0 < e.time < t1]
-        if extra:
-            grid = np.union1d(grid, extra)
-            keep = np.concatenate([[True], np.diff(grid) > 1e-9 * self.step])
-            grid = grid[keep]
-        return grid
-
     # -------------------------------------------------------------------- run
     def run(
         self,
@@ -752,11 +627,84 @@ class Master:
         for e in events:
             if not (start_time <= e.time <= stop_time):
                 raise ValueError(f"event {e} is outside [{start_time}, {stop_time}]")
+        if self.engine == "compiled":
+            result = core.run_compiled(
+                self.components,
+                self.connections,
+                self.step,
+                self.ordering,
+                self._record,
+                self.decimation,
+                self.signals,
+                self.rotating_inputs,
+                events,
+                start_time,
+                stop_time,
+                progress=self.progress,
+                profile=self.profile,
+                notes=self.notes,
+            )
+        else:
+            result = self._run_python(stop_time, events, start_time)
+        if out is not None:
+            write_result(result, out)
+        return result
+
+    def plan_text(self) -> str:
+        """The FMI calls of one communication point as this engine plans them, one action a
+        line: ``get UNIT a,b`` (fmi2GetReal), ``set UNIT a,b`` (fmi2SetReal), ``der UNIT
+        re,im`` (fmi2SetRealInputDerivatives) and ``events`` where the events apply.
+
+        Returns
+        -------
+        str
+        """
+        if self.engine == "compiled":
+            text, blob = core.describe(
+                self.components,
+                self.connections,
+                self.step,
+                self.ordering,
+                self._record,
+                self.decimation,
+                signals=[(s, np.zeros(1), np.zeros(1)) for s in self.signals],
+                rotating_inputs=self.rotating_inputs,
+            )
+            with core.CoreSystem(text, blob) as cs:
+                return cs.plan()
+        try:
+            self._instantiate(0.0)
+            self._build()
+            lines = []
+            for k, action in enumerate(self.plan):
+                if k == self._events_at:
+                    lines.append("events")
+                kind = {_Get: "get", _Set: "set", _Rotate: "der"}[type(action)]
+                names = action.name.split(", ") if kind == "der" else action.names
+                lines.append(f"{kind} {action.unit.name} {','.join(names)}")
+            if self._events_at == len(self.plan):
+                lines.append("events")
+            return "\n".join(lines) + "\n"
+        finally:
+            for u in self.units.values():
+                u.free()
+            self.units.clear()
+
+    def _record_list(self) -> list[tuple[str, str]]:
+        """What the run records (every Real output by default)."""
+        if self._record is not None:
+            return list(self._record)
+        infos = {c.name: unit_info(c.name, c.fmu) for c in self.components}
+        return core.default_record(self.components, infos)
+
+    def _run_python(self, stop_time: float, events: list[Event], start_time: float) -> Result:
+        """The Python engine's loop."""
         wall = _time.perf_counter()
-        grid = self._time_grid(start_time, stop_time, events)
+        grid = time_grid(start_time, stop_time, self.step, [e.time for e in events])
         recorded = record_mask(grid, start_time, self.step, self.decimation)
         n_rec = int(recorded.sum())
-        rows = np.full((n_rec, len(getattr(self, "record_idx", [])) or 1), np.nan)
+        cols = [f"{c}.{v}" for c, v in self._record_list()]
+        rows = np.full((n_rec, len(cols)), np.nan)
         times = np.full(n_rec, np.nan)
         error: SimulationError | None = None
         k_done = 0
@@ -765,7 +713,6 @@ class Master:
         try:
             self._instantiate(start_time)
             self._build()
-            rows = np.full((n_rec, len(self.record_idx)), np.nan)
             ev = deque(events)
             self._apply_events(ev, start_time)
             # delay lines start out holding their source's initial value
@@ -819,14 +766,8 @@ class Master:
             for u in self.units.values():
                 u.free()
             self.units.clear()
-        cols = getattr(self, "record_cols", [])
-        data = pd.DataFrame(
-            rows[:rec, : len(cols)], index=pd.Index(times[:rec], name="time"), columns=cols
-        )
-        result = Result(data, error, k_done, _time.perf_counter() - wall, dict(self.notes))
-        if out is not None:
-            write_result(result, out)
-        return result
+        data = pd.DataFrame(rows[:rec], index=pd.Index(times[:rec], name="time"), columns=cols)
+        return Result(data, error, k_done, _time.perf_counter() - wall, dict(self.notes))
 
     def _apply_events(self, ev: deque, t: float) -> None:
         eps = 1e-9 * max(1.0, abs(t))
@@ -852,44 +793,3 @@ class Master:
             self._apply_events(ev, t)
         for action in plan[split:]:
             action(t)
-
-
-def record_mask(grid: np.ndarray, t0: float, step: float, decimation: int) -> np.ndarray:
-    """Which communication points are recorded: those at t0 + j decimation h.
-
-    A point is on the regular grid when it is within 1e-9 h of t0 + k h (k the nearest
-    integer, ties to even); it is recorded when k is a multiple of ``decimation``.  Points
-    that an event adds off the grid are not recorded, so they shift no later sample.
-
-    Parameters
-    ----------
-    grid : numpy.ndarray
-        The communication points.
-    t0, step : float
-        Start time and communication step h.
-    decimation : int
-
-    Returns
-    -------
-    numpy.ndarray of bool
-
-    Examples
-    --------
-    >>> record_mask(np.array([0.0, 0.1, 0.15, 0.2]), 0.0, 0.1, 2).tolist()
-    [True, False, False, True]
-    """
-    k = np.rint((grid - t0) / step)
-    regular = np.abs(grid - (t0 + k * step)) <= 1e-9 * step
-    return regular & (k.astype(np.int64) % int(decimation) == 0)
-
-
-def write_result(result: Result, out: Path) -> None:
-    """Write ``results.parquet`` (and ``error.json`` when the run failed) into ``out``."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    result.data.reset_index().to_parquet(out / "results.parquet", index=False)
-    err = out / "error.json"
-    if result.error is not None:
-        err.write_text(json.dumps(result.error.to_dict(), indent=2))
-    elif err.exists():
-        err.unlink()

@@ -445,12 +445,13 @@ def _disturbance_signals(scn: Scenario, model: network.NetworkModel) -> list[Sig
 
         t_data, v_data = regd()
 
+        # (t may be an array of times: the compiled engine evaluates the signals up front)
         def load_scale(t, t_data=t_data, v_data=v_data):
-            return 1.0 + d.regd_scale * float(
-                np.interp(d.regd_offset_s + d.time_compression * t, t_data, v_data)
+            return 1.0 + d.regd_scale * np.interp(
+                d.regd_offset_s + d.time_compression * t, t_data, v_data
             )
 
-        out.append(Signal("net", "load_scale", load_scale))
+        out.append(Signal("net", "load_scale", load_scale, vectorized=True))
     if d.pv_scale > 0:
         from orchestrator.microgrid.signals import pv
 
@@ -459,11 +460,11 @@ def _disturbance_signals(scn: Scenario, model: network.NetworkModel) -> list[Sig
         for k in range(len(model.pv)):
 
             def p_pv(t, t_data=t_data, v_norm=v_norm):
-                return d.pv_scale * float(
-                    np.interp(d.pv_offset_s + d.time_compression * t, t_data, v_norm)
+                return d.pv_scale * np.interp(
+                    d.pv_offset_s + d.time_compression * t, t_data, v_norm
                 )
 
-            out.append(Signal("net", _indexed("P_pv", k + 1), p_pv))
+            out.append(Signal("net", _indexed("P_pv", k + 1), p_pv, vectorized=True))
     return out
 
 
@@ -476,9 +477,9 @@ def rotating_inputs(system: System, f0: float = 60.0) -> list[RotatingInput]:
 
 
 def make_master(system: System, scn: Scenario, progress: bool = False) -> Master:
-    """The master for a built system (with phasor extrapolation unless the scenario says
-    ``extrapolation = "none"``); its results note the FFC deliveries dropped because they
-    would arrive after the stop time (``dropped_deliveries``)."""
+    """The master for a built system, with the scenario's engine (phasor extrapolation
+    unless the scenario says ``extrapolation = "none"``); its results note the FFC deliveries
+    dropped because they would arrive after the stop time (``dropped_deliveries``)."""
     return Master(
         system.components,
         system.connections,
@@ -490,6 +491,7 @@ def make_master(system: System, scn: Scenario, progress: bool = False) -> Master
         progress=progress,
         rotating_inputs=rotating_inputs(system) if scn.extrapolation == "phasor" else (),
         notes={"dropped_deliveries": system.dropped_deliveries},
+        engine=scn.engine,
     )
 
 

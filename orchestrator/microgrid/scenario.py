@@ -204,6 +204,7 @@ class Scenario:
     decimation: int = 10
     record: tuple[str, ...] = ()  # "component.variable"; empty: the default set
     extrapolation: str = "phasor"  # "phasor": DG voltages turn with the COI frequency in a step
+    engine: str = "compiled"  # "compiled" (the C core) or "python" (the reference loop)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Scenario:
@@ -249,6 +250,9 @@ class Scenario:
         extrapolation = data.get("extrapolation", "phasor")
         if extrapolation not in ("phasor", "none"):
             raise ScenarioError(f"extrapolation = {extrapolation!r} must be 'phasor' or 'none'")
+        engine = data.get("engine", "compiled")
+        if engine not in ("compiled", "python"):
+            raise ScenarioError(f"engine = {engine!r} must be 'compiled' or 'python'")
         record = data.get("record", [])
         if not all(isinstance(x, str) and "." in x for x in record):
             raise ScenarioError(f"record = {record!r} must list 'component.variable' names")
@@ -267,6 +271,7 @@ class Scenario:
             decimation=int(_number("decimation", data.get("decimation", 10), 1, integer=True)),
             record=tuple(record),
             extrapolation=extrapolation,
+            engine=engine,
         )
 
     def with_changes(self, **changes) -> Scenario:

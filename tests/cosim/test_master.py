@@ -16,13 +16,13 @@ import pytest
 
 from orchestrator.cosim.delays import DelayLine, LinkModel
 from orchestrator.cosim.fmus import fmu_path
-from orchestrator.cosim.master import Component, Connection, Event, Master, Signal
+from orchestrator.cosim.master import ENGINES, Component, Connection, Event, Master, Signal
 from orchestrator.microgrid import checks
 
 H = 1e-3
 
 
-def two_generators(delay=0.0, ordering="feedthrough", record=None, **link):
+def two_generators(delay=0.0, ordering="feedthrough", record=None, engine="compiled", **link):
     """sg1 driven by a dFR ramp; its P_m feeds sg2's dFR over a link."""
     start = checks.sg_operating_point()
     comps = [
@@ -32,14 +32,17 @@ def two_generators(delay=0.0, ordering="feedthrough", record=None, **link):
     conns = [Connection("sg1", "P_m", "sg2", "dFR", LinkModel(delay=delay, quantum=H, **link))]
     signals = [Signal("sg1", "dFR", lambda t: 0.01 * t)]
     rec = record or [("sg1", "P_m"), ("sg2", "dFR")]
-    return Master(comps, conns, step=H, ordering=ordering, record=rec, signals=signals)
+    return Master(
+        comps, conns, step=H, ordering=ordering, record=rec, signals=signals, engine=engine
+    )
 
 
 @pytest.mark.parametrize("ordering", ["feedthrough", "jacobi"])
 @pytest.mark.parametrize("n_delay", [0, 1, 7, 50])
-def test_value_sent_at_t_arrives_at_t_plus_d(n_delay, ordering):
+@pytest.mark.parametrize("engine", ENGINES)
+def test_value_sent_at_t_arrives_at_t_plus_d(n_delay, ordering, engine):
     d = n_delay * H
-    r = two_generators(delay=d, ordering=ordering).run(0.2)
+    r = two_generators(delay=d, ordering=ordering, engine=engine).run(0.2)
     assert r.ok, r.error
     src = r.data["sg1.P_m"].to_numpy()
     dst = r.data["sg2.dFR"].to_numpy()
@@ -75,9 +78,10 @@ def test_delay_line_holds_the_newest_value():
     assert line.receive(2.5) == 12.0  # the overtaken older packet is ignored
 
 
-def test_lossy_link_in_a_run_is_reproducible():
-    a = two_generators(delay=2 * H, loss=0.3, jitter=0.002, seed=7).run(0.1)
-    b = two_generators(delay=2 * H, loss=0.3, jitter=0.002, seed=7).run(0.1)
+@pytest.mark.parametrize("engine", ENGINES)
+def test_lossy_link_in_a_run_is_reproducible(engine):
+    a = two_generators(delay=2 * H, loss=0.3, jitter=0.002, seed=7, engine=engine).run(0.1)
+    b = two_generators(delay=2 * H, loss=0.3, jitter=0.002, seed=7, engine=engine).run(0.1)
     pd.testing.assert_frame_equal(a.data, b.data)
     src, dst = a.data["sg1.P_m"].to_numpy(), a.data["sg2.dFR"].to_numpy()
     # every received value is one that was sent at least d earlier
@@ -85,11 +89,12 @@ def test_lossy_link_in_a_run_is_reproducible():
         assert v in src[: k - 1]
 
 
-def test_events_are_hit_exactly():
+@pytest.mark.parametrize("engine", ENGINES)
+def test_events_are_hit_exactly(engine):
     t_ev = 0.0123456
     runs = []
     for t in (t_ev, t_ev + 1e-7, 0.013):
-        m = two_generators(record=[("sg2", "omega"), ("sg2", "P_e")])
+        m = two_generators(record=[("sg2", "omega"), ("sg2", "P_e")], engine=engine)
         runs.append(m.run(0.03, events=[Event(t, "sg2", "V_im", 0.0)]))
     assert all(r.ok for r in runs)
     # the off-grid event adds one communication point to the 30 steps
@@ -101,8 +106,9 @@ def test_events_are_hit_exactly():
     assert np.any(a[13:] != b[13:]) and np.any(b[13:] != c[13:])
 
 
-def test_failure_is_reported_and_partial_results_kept(tmp_path):
-    m = two_generators()
+@pytest.mark.parametrize("engine", ENGINES)
+def test_failure_is_reported_and_partial_results_kept(tmp_path, engine):
+    m = two_generators(engine=engine)
     r = m.run(0.05, events=[Event(0.02, "sg2", "V_re", math.nan)], out=tmp_path)
     assert not r.ok
     e = r.error
@@ -115,16 +121,17 @@ def test_failure_is_reported_and_partial_results_kept(tmp_path):
     assert err["component"] == "sg2" and err["status"] == "fmi2Error"
 
 
-def test_algebraic_loop_is_refused():
+@pytest.mark.parametrize("engine", ENGINES)
+def test_algebraic_loop_is_refused(engine):
     start = checks.sg_operating_point()
     comps = [Component(n, fmu_path("SynchronousGenerator"), dict(start)) for n in ("a", "b")]
     conns = [Connection("a", "P_e", "b", "V_im"), Connection("b", "P_e", "a", "V_im")]
     r = None
     with pytest.raises(ValueError, match="algebraic loop"):
-        r = Master(comps, conns, step=H).run(0.01)
+        r = Master(comps, conns, step=H, engine=engine).run(0.01)
     assert r is None
     # Jacobi breaks the loop with its one-step lag
-    assert Master(comps, conns, step=H, ordering="jacobi").run(0.01).ok
+    assert Master(comps, conns, step=H, ordering="jacobi", engine=engine).run(0.01).ok
 
 
 @pytest.mark.parametrize(
@@ -176,27 +183,30 @@ def test_bad_ssp_files_name_the_file_and_the_field(tmp_path):
         ssp.read_ssd(_ssd(tmp_path, bad))
 
 
-def test_bad_systems_are_refused_with_the_name(tmp_path):
+@pytest.mark.parametrize("engine", ENGINES)
+def test_bad_systems_are_refused_with_the_name(tmp_path, engine):
     start = checks.sg_operating_point()
     sg = fmu_path("SynchronousGenerator")
     missing = Component("x", tmp_path / "Nope.fmu", start)
     with pytest.raises(ValueError, match=r"component x: FMU file .*Nope.fmu does not exist"):
-        Master([missing], [], step=H).run(0.01)
+        Master([missing], [], step=H, engine=engine).run(0.01)
     comps = [Component("a", sg, dict(start)), Component("b", sg, dict(start))]
     with pytest.raises(ValueError, match="no variable 'nope'"):
-        Master(comps, [Connection("a", "nope", "b", "dFR")], step=H).run(0.01)
+        Master(comps, [Connection("a", "nope", "b", "dFR")], step=H, engine=engine).run(0.01)
     with pytest.raises(ValueError, match="unknown component 'c'"):
-        Master(comps, [Connection("a", "P_m", "c", "dFR")], step=H).run(0.01)
+        Master(comps, [Connection("a", "P_m", "c", "dFR")], step=H, engine=engine).run(0.01)
     net = Component("n", fmu_path("Network"))
     # a Real output into a Boolean input: mismatched types
     with pytest.raises(ValueError, match=r"n.sw\[1\] is not a Real"):
-        Master([*comps, net], [Connection("a", "P_m", "n", "sw[1]")], step=H).run(0.01)
+        Master([*comps, net], [Connection("a", "P_m", "n", "sw[1]")], step=H, engine=engine).run(
+            0.01
+        )
 
 
 # ---------------------------------------------------------------- issue 15, items 8-10
 
 
-def moved_source(delay=0.0, ordering="feedthrough", **link):
+def moved_source(delay=0.0, ordering="feedthrough", engine="python", **link):
     """sg1's P_e (direct feedthrough from V) feeds sg2's dFR; a signal moves sg1's V_im
     away from its start value, so the P_e read at t0 after the initial values propagate
     differs from the P_e read before."""
@@ -210,14 +220,15 @@ def moved_source(delay=0.0, ordering="feedthrough", **link):
     signals = [Signal("sg1", "V_im", lambda t: v_im)]
     rec = [("sg1", "P_e"), ("sg2", "dFR")]
     return Master(
-        comps, conns, step=H, ordering=ordering, record=rec, signals=signals, engine="python"
+        comps, conns, step=H, ordering=ordering, record=rec, signals=signals, engine=engine
     )
 
 
 @pytest.mark.parametrize("ordering", ["feedthrough", "jacobi"])
 @pytest.mark.parametrize("n_delay", [1, 5])
-def test_value_sent_at_t0_arrives_at_t0_plus_d(n_delay, ordering):
-    r = moved_source(delay=n_delay * H, ordering=ordering).run(0.02)
+@pytest.mark.parametrize("engine", ENGINES)
+def test_value_sent_at_t0_arrives_at_t0_plus_d(n_delay, ordering, engine):
+    r = moved_source(delay=n_delay * H, ordering=ordering, engine=engine).run(0.02)
     assert r.ok, r.error
     src = r.data["sg1.P_e"].to_numpy()
     dst = r.data["sg2.dFR"].to_numpy()
@@ -229,19 +240,21 @@ def test_value_sent_at_t0_arrives_at_t0_plus_d(n_delay, ordering):
 
 @pytest.mark.parametrize("ordering", ["feedthrough", "jacobi"])
 @pytest.mark.parametrize("link", [{"loss": 1e-12, "seed": 3}, {"jitter": 1e-15, "seed": 3}])
-def test_zero_delay_lossy_link_delivers_same_time_sends(link, ordering):
+@pytest.mark.parametrize("engine", ENGINES)
+def test_zero_delay_lossy_link_delivers_same_time_sends(link, ordering, engine):
     """A zero-delay link with (negligible) loss or jitter delivers what an ideal one does,
     also the value sent a second time at t0."""
-    ideal = moved_source(ordering=ordering).run(0.01)
-    lossy = moved_source(ordering=ordering, **link).run(0.01)
+    ideal = moved_source(ordering=ordering, engine=engine).run(0.01)
+    lossy = moved_source(ordering=ordering, engine=engine, **link).run(0.01)
     assert ideal.ok and lossy.ok
     # (a jitter of 1 fs stays within the quantum's rounding tolerance: no extra step)
     np.testing.assert_array_equal(lossy.data["sg2.dFR"], ideal.data["sg2.dFR"])
 
 
-def test_decimation_samples_time_not_grid_points():
+@pytest.mark.parametrize("engine", ENGINES)
+def test_decimation_samples_time_not_grid_points(engine):
     """Record on multiples of decimation x h, also after an event off the grid."""
-    m = two_generators()
+    m = two_generators(engine=engine)
     m.decimation = 10
     r = m.run(0.05, events=[Event(0.0123456, "sg2", "V_im", 0.0)])
     assert r.ok, r.error

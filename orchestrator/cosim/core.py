@@ -1,0 +1,671 @@
+"""The compiled co-simulation core (``fmus/core/``) from Python: system descriptions and the
+compiled engine.
+
+The core is one shared library, ``mgcore.so``, built with the FMUs and installed beside them
+(:func:`library_path`; its sources in :func:`sources_dir`).  It is the binary of every system
+FMU (the FMI 2.0 API, reading ``resources/system.txt``) and has a small C API of its own,
+which :func:`run_compiled` uses: the engine behind ``Master(engine="compiled")``.
+
+Set-up stays in Python and reaches the core as data (:func:`describe`): the units' variables
+with the input dependencies of their outputs (``ModelStructure``), start values, connections
+with their delays, events, the time signals evaluated on the run's communication points,
+and, for a link with jitter or loss (or a delay that is not a multiple of the step), the
+arrival time of every packet, drawn from the link's seeded generator.  The core plans the
+FMI calls of a communication point itself, as the Python engine does (an algebraic loop is an
+error), and steps the FMUs.
+
+The description is a line-based text (``mgcosim-system 1``), documented in
+``fmus/core/README.md``.
+
+Examples
+--------
+>>> from orchestrator.cosim.fmus import fmu_path
+>>> from orchestrator.cosim.system import Component
+>>> text, blob = describe([Component("sg", fmu_path("SynchronousGenerator"))], [], step=1e-3,
+...                       stop_time=0.01, record=[("sg", "omega")])
+>>> text.splitlines()[0]
+'mgcosim-system 1'
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import time as _time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from orchestrator.cosim import fmus
+from orchestrator.cosim.delays import LinkModel
+from orchestrator.cosim.system import (
+    Component,
+    Connection,
+    Delivery,
+    Event,
+    Result,
+    RotatingInput,
+    Signal,
+    SimulationError,
+    UnitInfo,
+    feedthrough_inputs,
+    unit_info,
+)
+
+__all__ = [
+    "LIBRARY",
+    "library_path",
+    "sources_dir",
+    "Exposed",
+    "describe",
+    "CoreSystem",
+    "CoreError",
+    "run_compiled",
+    "PROFILE_KINDS",
+]
+
+#: file name of the core library beside the built FMUs
+LIBRARY = "mgcore.so"
+#: what the core's profile counts, by kind of FMI call
+PROFILE_KINDS = ("get", "set", "derivatives", "doStep", "events", "set-up")
+
+_OK, _FMU_ERROR, _INVALID, _FINISHED = 0, 1, 2, 3
+
+
+class CoreError(ValueError):
+    """The core refused a system description or a call; the message names the field."""
+
+
+def library_path() -> Path:
+    """The core library (``mgcore.so``) beside the built FMUs.
+
+    Raises
+    ------
+    orchestrator.cosim.fmus.FmuNotBuiltError
+        If it is not built.
+    """
+    path = fmus.fmu_dir() / LIBRARY
+    if not path.is_file():
+        raise fmus.FmuNotBuiltError(
+            f"{path} does not exist: the core is built with the FMUs by 'pip install .' "
+            "(or set MGCOSIM_FMU_DIR to a build's fmu_out folder)"
+        )
+    return path
+
+
+def sources_dir() -> Path:
+    """The core's C sources as installed beside the library (for source-code system FMUs)."""
+    path = fmus.fmu_dir() / "mgcore_src"
+    if not (path / "mgcore.c").is_file():
+        raise fmus.FmuNotBuiltError(f"{path} holds no core sources (mgcore.c)")
+    return path
+
+
+_LIBS: dict[tuple, ctypes.CDLL] = {}
+
+
+def _lib() -> ctypes.CDLL:
+    path = library_path()
+    st = path.stat()
+    key = (str(path), st.st_size, st.st_mtime_ns)
+    if key in _LIBS:
+        return _LIBS[key]
+    lib = ctypes.CDLL(str(path))
+    p, c_long, c_int, dbl = ctypes.c_void_p, ctypes.c_long, ctypes.c_int, ctypes.c_double
+    sig = {
+        "mgc_create": (
+            p,
+            [
+                ctypes.c_char_p,
+                ctypes.c_size_t,
+                ctypes.c_char_p,
+                ctypes.c_size_t,
+                ctypes.c_char_p,
+                ctypes.c_char_p,
+                ctypes.c_size_t,
+            ],
+        ),
+        "mgc_free": (None, [p]),
+        "mgc_message": (ctypes.c_char_p, [p]),
+        "mgc_plan": (ctypes.c_char_p, [p]),
+        "mgc_grid": (c_long, [p, ctypes.POINTER(dbl), c_long]),
+        "mgc_set_arrivals": (c_int, [p, c_int, ctypes.POINTER(dbl), c_long]),
+        "mgc_set_profile": (None, [p, c_int]),
+        "mgc_start": (c_int, [p]),
+        "mgc_advance": (c_int, [p, c_long, ctypes.POINTER(c_long)]),
+        "mgc_stop": (None, [p]),
+        "mgc_steps": (c_long, [p]),
+        "mgc_rows": (c_long, [p]),
+        "mgc_columns": (c_int, [p]),
+        "mgc_times": (ctypes.POINTER(dbl), [p]),
+        "mgc_values": (ctypes.POINTER(dbl), [p]),
+        "mgc_error_info": (
+            c_int,
+            [
+                p,
+                ctypes.POINTER(ctypes.c_char_p),
+                ctypes.POINTER(ctypes.c_char_p),
+                ctypes.POINTER(dbl),
+                ctypes.POINTER(c_int),
+                ctypes.POINTER(ctypes.c_char_p),
+            ],
+        ),
+        "mgc_profile": (dbl, [p, c_int, c_int, ctypes.POINTER(c_long)]),
+        "mgc_units": (c_int, [p]),
+        "mgc_unit_name": (ctypes.c_char_p, [p, c_int]),
+    }
+    for name, (res, args) in sig.items():
+        fn = getattr(lib, name)
+        fn.restype = res
+        fn.argtypes = args
+    _LIBS[key] = lib
+    return lib
+
+
+# ---------------------------------------------------------------- descriptions
+
+
+def _tok(s: str) -> str:
+    s = str(s)
+    if s and not any(c in s for c in ' \t\r\n"#\\'):
+        return s
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _real(x) -> str:
+    return repr(float(x))
+
+
+_TYPES = {
+    "Real": "Real",
+    "Integer": "Integer",
+    "Enumeration": "Integer",
+    "Boolean": "Boolean",
+    "String": "String",
+}
+
+
+def _vtype(v) -> str:
+    return _TYPES.get(v.type, "String")
+
+
+def _value(v, value) -> str:
+    t = _vtype(v)
+    if t == "Real":
+        return _real(value)
+    if t == "Boolean":
+        return "1" if bool(value) else "0"
+    if t == "Integer":
+        return str(int(value))
+    raise ValueError(f"{v.name}: String values are not supported")
+
+
+@dataclass(frozen=True)
+class Exposed:
+    """A variable of a system FMU: ``kind`` is ``output`` / ``input`` / ``parameter`` (of the
+    component ``component``, variable ``variable``) or ``schedule`` / ``link_delay`` /
+    ``delay`` (a system parameter; ``delay`` of connection number ``connection``, 1-based).
+    ``start`` is the start value of an input or parameter."""
+
+    vr: int
+    name: str
+    kind: str
+    component: str = ""
+    variable: str = ""
+    start: float | int | bool | None = None
+    connection: int = 0
+
+
+def _link_line(c: Connection, step: float) -> tuple[str, bool]:
+    """The delay fields of a connect line, and whether the packets need arrival times."""
+    link = c.link
+    if link.is_ideal:
+        return "0.0 0.0", False
+    n = link.delay / step
+    fixed = link.jitter == 0 and link.loss == 0 and abs(n - round(n)) <= 1e-9 * max(1.0, n)
+    q = _real(link.quantum) if link.quantum else "0.0"
+    if fixed:
+        return f"{_real(link.delay)} {q}", False
+    return f"{_real(link.delay)} {q} arrivals", True
+
+
+def describe(
+    components: Sequence[Component],
+    connections: Sequence[Connection],
+    step: float,
+    ordering: str = "feedthrough",
+    record: Sequence[tuple[str, str]] | None = None,
+    decimation: int = 1,
+    signals: Sequence[tuple[Signal, np.ndarray, np.ndarray]] = (),
+    rotating_inputs: Sequence[RotatingInput] = (),
+    events: Sequence[Event] = (),
+    start_time: float = 0.0,
+    stop_time: float | None = None,
+    deliveries: Sequence[Delivery] = (),
+    exposed: Sequence[Exposed] = (),
+    name: str = "system",
+    guid: str = "",
+    link_delay: float | None = None,
+    unit_dirs: dict[str, str] | None = None,
+    infos: dict[str, UnitInfo] | None = None,
+) -> tuple[str, bytes]:
+    """The core's description of a system.
+
+    Parameters
+    ----------
+    components, connections : sequence
+        As for :class:`~orchestrator.cosim.master.Master`.
+    step : float
+        The communication (internal) step h.
+    ordering : {"feedthrough", "jacobi"}
+    record : sequence of (component, variable), optional
+        What to record; default every Real output.
+    decimation : int
+    signals : sequence of (Signal, times, values)
+        Each signal's table (knots): the core takes the value at a knot and interpolates
+        linearly between knots.
+    rotating_inputs : sequence of RotatingInput
+    events : sequence of Event
+    start_time, stop_time : float
+    deliveries : sequence of Delivery
+        Events sent over a link, moved by the system parameter ``link_delay`` (system FMU).
+    exposed : sequence of Exposed
+        The system FMU's variables.
+    name, guid : str
+        The system FMU's name and GUID.
+    link_delay : float, optional
+        The delay of the deliveries (their link's ``delay`` by default).
+    unit_dirs : dict, optional
+        Component name -> the folder of its extracted FMU as the core should find it
+        (relative to the description's folder in a system FMU); default the folder fmpy
+        extracted the FMU to.
+    infos : dict, optional
+        Component name -> :class:`~orchestrator.cosim.system.UnitInfo` (read when missing).
+
+    Returns
+    -------
+    text : str
+    blob : bytes
+        The signal tables the ``signal`` lines point into (little-endian doubles).
+
+    Raises
+    ------
+    ValueError
+        For an FMU that cannot be read, an event of mixed types or a String value; the core
+        checks everything else when it reads the description.
+    """
+    infos = dict(infos or {})
+    for c in components:
+        if c.name not in infos:
+            infos[c.name] = unit_info(c.name, c.fmu)
+    out = ["mgcosim-system 1", f"name {_tok(name)}"]
+    if guid:
+        out.append(f"guid {_tok(guid)}")
+    out += [
+        f"step {_real(step)}",
+        f"ordering {ordering}",
+        f"start_time {_real(start_time)}",
+        f"decimation {int(decimation)}",
+    ]
+    if stop_time is not None:
+        out.append(f"stop_time {_real(stop_time)}")
+    if link_delay is None and deliveries:
+        link_delay = deliveries[0].link.delay
+    if link_delay is not None:
+        out.append(f"link_delay {_real(link_delay)}")
+    for c in components:
+        info = infos[c.name]
+        folder = (unit_dirs or {}).get(c.name, info.unzip)
+        cs = info.md.coSimulation
+        out.append(
+            f"unit {_tok(c.name)} {_tok(folder)} {_tok(cs.modelIdentifier)} {_tok(info.md.guid)}"
+        )
+        for v in info.md.modelVariables:
+            caus = v.causality or "local"
+            var = v.variability or ("continuous" if v.type == "Real" else "discrete")
+            line = f"var {_tok(c.name)} {_tok(v.name)} {v.valueReference} {_vtype(v)} {caus} {var}"
+            deps = feedthrough_inputs(info.md, v.name) if caus == "output" else None
+            if deps is None:
+                line += " -1"
+            else:
+                line += f" {len(deps)}" + "".join(f" {_tok(d)}" for d in sorted(deps))
+            out.append(line)
+    for c in components:
+        info = infos[c.name]
+        for k, value in c.start.items():
+            v = info.var(c.name, k)
+            out.append(f"start {_tok(c.name)} {_tok(k)} {_value(v, value)}")
+    for c in connections:
+        fields, _ = _link_line(c, step)
+        out.append(
+            f"connect {_tok(c.src)} {_tok(c.src_var)} {_tok(c.dst)} {_tok(c.dst_var)} {fields}"
+        )
+    blob = bytearray()
+    for sig, t, v in signals:
+        t = np.ascontiguousarray(t, dtype="<f8")
+        v = np.ascontiguousarray(v, dtype="<f8")
+        out.append(f"signal {_tok(sig.component)} {_tok(sig.variable)} {len(t)} {len(blob)}")
+        blob += t.tobytes() + v.tobytes()
+    for r in rotating_inputs:
+        out.append(
+            f"rotate {_tok(r.component)} {_tok(r.re)} {_tok(r.im)} "
+            f"{_tok(r.rate_source[0])} {_tok(r.rate_source[1])} {_real(r.omega_b)}"
+        )
+    if record is None:
+        record = default_record(components, infos)
+    for comp, var in record:
+        out.append(f"record {_tok(comp)} {_tok(var)}")
+    for e in sorted(events):
+        out.append(f"event {_real(e.time)} " + _setop(e, infos))
+    for d in deliveries:
+        out.append(
+            f"delivery {_real(d.t_send)} {_real(d.extra)} "
+            f"{_real(d.link.quantum or 0.0)} {len(d.events)}"
+        )
+        for e in d.events:
+            out.append("devent " + _setop(e, infos))
+    for x in exposed:
+        if x.kind == "output":
+            out.append(f"output {x.vr} {_tok(x.name)} {_tok(x.component)} {_tok(x.variable)}")
+        elif x.kind in ("input", "parameter"):
+            v = infos[x.component].var(x.component, x.variable)
+            out.append(
+                f"{x.kind} {x.vr} {_tok(x.name)} {_tok(x.component)} "
+                f"{_tok(x.variable)} {_value(v, x.start)}"
+            )
+        elif x.kind == "delay":
+            out.append(f"sysparam {x.vr} {_tok(x.name)} delay {int(x.connection)}")
+        else:
+            out.append(f"sysparam {x.vr} {_tok(x.name)} {x.kind}")
+    return "\n".join(out) + "\n", bytes(blob)
+
+
+def _setop(e: Event, infos: dict[str, UnitInfo]) -> str:
+    """``unit type n var value ...`` of an event."""
+    values = e.variable if isinstance(e.variable, dict) else {e.variable: e.value}
+    if e.component in infos:
+        info = infos[e.component]
+        types = {_vtype(info.var(e.component, n)) for n in values}
+        if len(types) != 1:
+            raise ValueError(f"{e.component}: one event sets variables of types {sorted(types)}")
+        vtype = types.pop()
+        items = " ".join(
+            f"{_tok(n)} {_value(info.var(e.component, n), x)}" for n, x in values.items()
+        )
+    else:  # the core names the unknown component
+        vtype = "Real"
+        items = " ".join(f"{_tok(n)} 0.0" for n in values)
+    return f"{_tok(e.component)} {vtype} {len(values)} {items}"
+
+
+def default_record(components: Sequence[Component], infos: dict[str, UnitInfo]):
+    """Every Real output of every component, in declaration order."""
+    return [
+        (c.name, v.name)
+        for c in components
+        for v in infos[c.name].md.modelVariables
+        if v.causality == "output" and v.type == "Real"
+    ]
+
+
+# ------------------------------------------------------------------ the handle
+
+
+class CoreSystem:
+    """A system description loaded into the core (a context manager that frees it).
+
+    Parameters
+    ----------
+    text : str
+        The description.
+    blob : bytes
+        Its signal tables.
+    base_dir : path-like, optional
+        The folder relative unit folders are taken from.
+
+    Raises
+    ------
+    CoreError
+        If the core refuses the description (the message names the line and field).
+    """
+
+    def __init__(self, text: str, blob: bytes = b"", base_dir: str | os.PathLike = "."):
+        self._lib = _lib()
+        data = text.encode()
+        err = ctypes.create_string_buffer(4096)
+        self._blob = bytes(blob)
+        self._h = self._lib.mgc_create(
+            data, len(data), self._blob, len(self._blob), str(base_dir).encode(), err, 4096
+        )
+        if not self._h:
+            raise CoreError(err.value.decode(errors="replace"))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.free()
+
+    def __del__(self):
+        self.free()
+
+    def free(self) -> None:
+        """Terminate and free the units and the core's data."""
+        if getattr(self, "_h", None):
+            self._lib.mgc_free(self._h)
+            self._h = None
+
+    @property
+    def message(self) -> str:
+        """The reason of the last refusal."""
+        return self._lib.mgc_message(self._h).decode(errors="replace")
+
+    def plan(self) -> str:
+        """The FMI calls of one communication point, one action a line."""
+        return self._lib.mgc_plan(self._h).decode()
+
+    def grid(self) -> np.ndarray:
+        """The communication points of the run."""
+        n = self._lib.mgc_grid(self._h, None, 0)
+        if n < 0:
+            raise CoreError(self.message)
+        out = np.empty(n)
+        self._lib.mgc_grid(self._h, out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), n)
+        return out
+
+    def set_arrivals(self, k: int, arrival: np.ndarray) -> None:
+        """Arrival times (NaN: lost) of the packets of the k-th line with arrivals."""
+        a = np.ascontiguousarray(arrival, dtype=np.float64)
+        ptr = a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        if self._lib.mgc_set_arrivals(self._h, k, ptr, len(a)) != _OK:
+            raise CoreError(self.message)
+
+    def set_profile(self, on: bool) -> None:
+        """Time every FMU call (the FMU floor)."""
+        self._lib.mgc_set_profile(self._h, int(bool(on)))
+
+    def start(self) -> int:
+        """Load, instantiate and initialize; the core's return code."""
+        rc = self._lib.mgc_start(self._h)
+        if rc == _INVALID:
+            raise CoreError(self.message)
+        return rc
+
+    def advance(self, max_steps: int) -> tuple[int, int]:
+        """Take up to ``max_steps`` steps: (return code, steps taken)."""
+        done = ctypes.c_long()
+        rc = self._lib.mgc_advance(self._h, max_steps, ctypes.byref(done))
+        if rc == _INVALID:
+            raise CoreError(self.message)
+        return rc, done.value
+
+    @property
+    def steps(self) -> int:
+        return self._lib.mgc_steps(self._h)
+
+    def rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """(times, values) recorded so far."""
+        n, m = self._lib.mgc_rows(self._h), self._lib.mgc_columns(self._h)
+        if n == 0:
+            return np.empty(0), np.empty((0, m))
+        t = np.ctypeslib.as_array(self._lib.mgc_times(self._h), shape=(n,)).copy()
+        v = np.ctypeslib.as_array(self._lib.mgc_values(self._h), shape=(n * max(m, 1),))
+        return t, v[: n * m].reshape(n, m).copy()
+
+    def error(self) -> SimulationError | None:
+        """The failed FMU call, if any."""
+        unit, call, msg = ctypes.c_char_p(), ctypes.c_char_p(), ctypes.c_char_p()
+        t, st = ctypes.c_double(), ctypes.c_int()
+        if not self._lib.mgc_error_info(
+            self._h,
+            ctypes.byref(unit),
+            ctypes.byref(call),
+            ctypes.byref(t),
+            ctypes.byref(st),
+            ctypes.byref(msg),
+        ):
+            return None
+        return SimulationError(
+            unit.value.decode(),
+            call.value.decode(),
+            t.value,
+            st.value,
+            msg.value.decode(errors="replace"),
+        )
+
+    def profile(self) -> dict:
+        """Seconds and calls inside the unit FMUs' calls: ``{"floor_s", "calls",
+        "units": {name: {kind: (seconds, calls)}}}``."""
+        n = ctypes.c_long()
+        units = {}
+        for u in range(self._lib.mgc_units(self._h)):
+            name = self._lib.mgc_unit_name(self._h, u).decode()
+            kinds = {}
+            for k, kind in enumerate(PROFILE_KINDS):
+                sec = self._lib.mgc_profile(self._h, u, k, ctypes.byref(n))
+                kinds[kind] = (sec, n.value)
+            units[name] = kinds
+        floor = self._lib.mgc_profile(self._h, -1, -1, ctypes.byref(n))
+        return {"floor_s": floor, "calls": n.value, "units": units}
+
+
+# ------------------------------------------------------------- the engine
+
+
+def _signal_values(sig: Signal, grid: np.ndarray) -> np.ndarray:
+    if sig.vectorized:
+        values = np.asarray(sig.function(grid), dtype=np.float64)
+        if values.shape != grid.shape:
+            raise ValueError(
+                f"signal {sig.component}.{sig.variable}: the vectorized function returned "
+                f"shape {values.shape} for {grid.shape} points"
+            )
+        return values
+    return np.array([float(sig.function(t)) for t in grid])
+
+
+def _arrivals(link: LinkModel, grid: np.ndarray) -> np.ndarray:
+    arrive = link.sampler()
+    out = np.empty(len(grid))
+    for k, t in enumerate(grid):
+        a = arrive(float(t))
+        out[k] = math.nan if a is None else a
+    return out
+
+
+def run_compiled(
+    components: Sequence[Component],
+    connections: Sequence[Connection],
+    step: float,
+    ordering: str,
+    record: Sequence[tuple[str, str]] | None,
+    decimation: int,
+    signals: Sequence[Signal],
+    rotating_inputs: Sequence[RotatingInput],
+    events: Sequence[Event],
+    start_time: float,
+    stop_time: float,
+    progress: bool = False,
+    profile: bool = False,
+    notes: dict | None = None,
+) -> Result:
+    """Run a system with the compiled core (what ``Master(engine="compiled").run`` does).
+
+    Parameters are those of :class:`~orchestrator.cosim.master.Master` and its ``run``;
+    ``profile`` times every FMU call (:attr:`Result.profile`).
+
+    Returns
+    -------
+    Result
+        Never raises for an FMU failure: the error and the rows recorded up to it.
+
+    Raises
+    ------
+    ValueError
+        For a bad system (the core's message names the field).
+    """
+    wall = _time.perf_counter()
+    infos = {c.name: unit_info(c.name, c.fmu) for c in components}
+    for comp, _ in record or ():
+        if comp not in infos:
+            raise ValueError(f"record: unknown component {comp!r}")
+    rec = list(record) if record is not None else default_record(components, infos)
+    cols = [f"{c}.{v}" for c, v in rec]
+    common = dict(
+        components=components,
+        connections=connections,
+        step=step,
+        ordering=ordering,
+        record=rec,
+        decimation=decimation,
+        rotating_inputs=rotating_inputs,
+        events=events,
+        start_time=start_time,
+        stop_time=stop_time,
+        infos=infos,
+    )
+    needs_grid = bool(signals) or any(_link_line(c, step)[1] for c in connections)
+    text, _ = describe(**common)
+    core = CoreSystem(text)
+    try:
+        if needs_grid:
+            grid = core.grid()
+            tables = [(s, grid, _signal_values(s, grid)) for s in signals]
+            text, blob = describe(signals=tables, **common)
+            core.free()
+            core = CoreSystem(text, blob)
+            k = 0
+            for c in connections:
+                if _link_line(c, step)[1]:
+                    core.set_arrivals(k, _arrivals(c.link, grid))
+                    k += 1
+        core.set_profile(profile)
+        bar = None
+        rc = core.start()
+        if rc == _OK and progress:
+            from tqdm import tqdm
+
+            n = len(core.grid()) - 1
+            bar = tqdm(total=n, unit="step", desc="co-simulation", leave=False, disable=None)
+        try:
+            while rc == _OK:
+                rc, done = core.advance(2000)
+                if bar is not None:
+                    bar.update(done)
+        finally:
+            if bar is not None:
+                bar.close()
+        error = core.error() if rc == _FMU_ERROR else None
+        times, values = core.rows()
+        steps = core.steps
+        prof = core.profile() if profile else None
+    finally:
+        core.free()
+    data = pd.DataFrame(values, index=pd.Index(times, name="time"), columns=cols)
+    result = Result(data, error, steps, _time.perf_counter() - wall, dict(notes or {}))
+    result.profile = prof
+    return result

@@ -1,0 +1,316 @@
+"""The data of a co-simulation system and of its results, shared by the two engines.
+
+A system is components (an FMU and its start values), connections (output -> input, each with
+a :class:`~orchestrator.cosim.delays.LinkModel`), events (values set at exact times),
+deliveries (events sent together over a link), time signals and rotating phasor inputs.
+:class:`~orchestrator.cosim.master.Master` runs one with either engine and returns a
+:class:`Result`; a failed FMU call is a :class:`SimulationError`.
+
+The communication points of a run (:func:`time_grid`) and the points it records
+(:func:`record_mask`) are defined here once; the compiled core computes the same (and a test
+holds the two to it).
+
+Examples
+--------
+>>> time_grid(0.0, 0.003, 1e-3, [0.0015]).tolist()
+[0.0, 0.001, 0.0015, 0.002, 0.003]
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from fmpy import extract, read_model_description
+
+from orchestrator.cosim.delays import LinkModel
+
+__all__ = [
+    "Component",
+    "Connection",
+    "Event",
+    "Delivery",
+    "Signal",
+    "RotatingInput",
+    "SimulationError",
+    "Result",
+    "STATUS",
+    "UnitInfo",
+    "unit_info",
+    "feedthrough_inputs",
+    "time_grid",
+    "record_mask",
+    "write_result",
+]
+
+#: FMI 2.0 status names
+STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal"}
+_STATUS = STATUS
+
+
+@dataclass
+class Component:
+    """One FMU instance of the system."""
+
+    name: str
+    fmu: Path
+    start: dict[str, float | bool] = field(default_factory=dict)
+
+
+@dataclass
+class Connection:
+    """An output of one component feeding an input of another."""
+
+    src: str
+    src_var: str
+    dst: str
+    dst_var: str
+    link: LinkModel = field(default_factory=LinkModel)
+
+
+@dataclass(order=True)
+class Event:
+    """A value set on a component's variable at an exact time (input or tunable parameter).
+
+    ``variable`` may also be a dict ``{name: value}`` of variables of one type, set in one
+    FMI call (``value`` is then ignored).  Events at the same time apply in list order.
+    """
+
+    time: float
+    component: str = field(compare=False)
+    variable: str | dict = field(compare=False)
+    value: float | bool | None = field(compare=False, default=None)
+
+
+@dataclass
+class Delivery:
+    """Events sent together over a link at ``t_send`` (a packet): they apply at its
+    arrival ``link.arrive(t_send, extra)``, ``extra`` being the link's seeded jitter draw
+    for this packet.  ``events`` carry that arrival as their time."""
+
+    link: LinkModel
+    t_send: float
+    extra: float
+    events: list[Event]
+
+    @property
+    def arrival(self) -> float:
+        """When the events apply."""
+        return self.link.arrive(self.t_send, self.extra)
+
+
+@dataclass
+class Signal:
+    """A continuous external input, ``function(t)`` evaluated at every communication point.
+
+    The compiled engine evaluates it on all the run's communication points before the run:
+    with ``vectorized=True`` in one call on the array of them (``function`` must then give
+    for each element what it gives for that element alone)."""
+
+    component: str
+    variable: str
+    function: Callable[[float], float]
+    vectorized: bool = False
+
+
+@dataclass
+class RotatingInput:
+    """A phasor input (re, im) that turns at ``omega_b * rate`` rad/s between communication
+    points, ``rate`` being the output ``rate_source`` (for example the COI frequency deviation
+    in pu).  The master passes the phasor's time derivative with
+    ``fmi2SetRealInputDerivatives`` so the FMU extrapolates it within the step
+    (canInterpolateInputs): a phasor held in a frame fixed at f0 while the system runs off f0
+    would lag by omega_b * df * h at the end of each step."""
+
+    component: str
+    re: str
+    im: str
+    rate_source: tuple[str, str]
+    omega_b: float
+
+
+class SimulationError(RuntimeError):
+    """An FMU call failed: names the component, the call, the time and the status."""
+
+    def __init__(self, component: str, call: str, time: float, status: int, message: str):
+        self.component, self.call, self.status = component, call, int(status)
+        self.time = float(time)
+        self.message = message
+        super().__init__(
+            f"{component}: {call} at t = {time:.6f} s returned {_STATUS.get(status, status)}"
+            + (f": {message}" if message else "")
+        )
+
+    def to_dict(self) -> dict:
+        return {
+            "component": self.component,
+            "call": self.call,
+            "time": self.time,
+            "status": _STATUS.get(self.status, str(self.status)),
+            "message": self.message,
+        }
+
+
+@dataclass
+class Result:
+    """What a run produced: recorded values (time index), and the error if it failed."""
+
+    data: pd.DataFrame
+    error: SimulationError | None
+    steps: int
+    wall_time: float
+    #: what the system's builder wants the run's summary to show (``Master(notes=...)``)
+    notes: dict = field(default_factory=dict)
+    #: time inside the unit FMUs' calls (compiled engine with ``profile=True``), see
+    #: :meth:`orchestrator.cosim.core.CoreSystem.profile`
+    profile: dict | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+@dataclass(frozen=True)
+class UnitInfo:
+    """An FMU read once per process: its model description and the folder fmpy extracted it
+    to (the binaries and resources)."""
+
+    path: str
+    md: object
+    unzip: str
+    variables: dict
+
+    def var(self, component: str, name: str):
+        """The model variable ``name``; ValueError naming the component if there is none."""
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise ValueError(f"component {component} has no variable {name!r}") from None
+
+
+_INFO: dict[tuple, UnitInfo] = {}
+
+
+def unit_info(component: str, fmu: str | os.PathLike) -> UnitInfo:
+    """Read and extract an FMU (cached by path, size and modification time).
+
+    Parameters
+    ----------
+    component : str
+        The component's name, for the error messages.
+    fmu : path-like
+        The .fmu file.
+
+    Raises
+    ------
+    ValueError
+        If the file does not exist, is not an FMU, or has no Co-Simulation interface.
+    """
+    path = str(fmu)
+    if not Path(path).is_file():
+        raise ValueError(f"component {component}: FMU file {path} does not exist")
+    st = os.stat(path)
+    key = (path, st.st_size, st.st_mtime_ns)
+    if key not in _INFO:
+        try:
+            md = read_model_description(path)
+        except Exception as exc:  # fmpy raises several kinds for a broken archive
+            raise ValueError(f"component {component}: {path} is not a valid FMU: {exc}") from exc
+        if md.coSimulation is None:
+            raise ValueError(f"component {component}: {path} has no Co-Simulation interface")
+        _INFO[key] = UnitInfo(path, md, extract(path), {v.name: v for v in md.modelVariables})
+    return _INFO[key]
+
+
+def feedthrough_inputs(md, output: str) -> set[str] | None:
+    """Inputs an output depends on directly (``<ModelStructure><Outputs>``); None means all
+    of them (no dependencies given, or a variable that is not an output)."""
+    for unknown in md.outputs:
+        if unknown.variable.name == output:
+            if unknown.dependencies is None:
+                return None
+            return {d.name for d in unknown.dependencies if d.causality == "input"}
+    return None  # a local or parameter read for recording: treat as feedthrough
+
+
+def time_grid(t0: float, t1: float, step: float, event_times: Iterable[float]) -> np.ndarray:
+    """The communication points of a run from ``t0`` to ``t1``.
+
+    The points t0 + k h (on an integer-nanosecond clock when h and t0 are whole nanoseconds,
+    as libcosim's: each point is the double nearest the exact time, not an accumulated
+    product), ``t1`` itself, and every event time in (t0, t1), sorted; a point within 1e-9 h
+    of the one before it is dropped.
+
+    Parameters
+    ----------
+    t0, t1 : float
+        Start and stop time.
+    step : float
+        The communication step h.
+    event_times : iterable of float
+
+    Returns
+    -------
+    numpy.ndarray
+    """
+    n = int(math.floor((t1 - t0) / step + 1e-9))
+    h_ns, t0_ns = step * 1e9, t0 * 1e9
+    if abs(h_ns - round(h_ns)) <= 1e-6 * h_ns and abs(t0_ns - round(t0_ns)) <= 1e-6:
+        grid = (round(t0_ns) + round(h_ns) * np.arange(n + 1, dtype=np.int64)) / 1e9
+    else:
+        grid = t0 + step * np.arange(n + 1)
+    if grid[-1] < t1 - 1e-9 * step:
+        grid = np.append(grid, t1)
+    extra = [t for t in event_times if t0 < t < t1]
+    if extra:
+        grid = np.union1d(grid, extra)
+        keep = np.concatenate([[True], np.diff(grid) > 1e-9 * step])
+        grid = grid[keep]
+    return grid
+
+
+def record_mask(grid: np.ndarray, t0: float, step: float, decimation: int) -> np.ndarray:
+    """Which communication points are recorded: those at t0 + j decimation h.
+
+    A point is on the regular grid when it is within 1e-9 h of t0 + k h (k the nearest
+    integer, ties to even); it is recorded when k is a multiple of ``decimation``.  Points
+    that an event adds off the grid are not recorded, so they shift no later sample.
+
+    Parameters
+    ----------
+    grid : numpy.ndarray
+        The communication points.
+    t0, step : float
+        Start time and communication step h.
+    decimation : int
+
+    Returns
+    -------
+    numpy.ndarray of bool
+
+    Examples
+    --------
+    >>> record_mask(np.array([0.0, 0.1, 0.15, 0.2]), 0.0, 0.1, 2).tolist()
+    [True, False, False, True]
+    """
+    k = np.rint((grid - t0) / step)
+    regular = np.abs(grid - (t0 + k * step)) <= 1e-9 * step
+    return regular & (k.astype(np.int64) % int(decimation) == 0)
+
+
+def write_result(result: Result, out: Path) -> None:
+    """Write ``results.parquet`` (and ``error.json`` when the run failed) into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    result.data.reset_index().to_parquet(out / "results.parquet", index=False)
+    err = out / "error.json"
+    if result.error is not None:
+        err.write_text(json.dumps(result.error.to_dict(), indent=2))
+    elif err.exists():
+        err.unlink()
