@@ -3,11 +3,13 @@
 Usage::
 
     MGCOSIM_FMU_DIR=<dir with the FMUs> PYTHONPATH=<repo> python benchmarks/bench_sweep.py \
-        [--runs 40] [--out DIR]
+        [--runs 40] [--stop S] [--out DIR]
 
-The sweep: the single-event scenario cut to 6.5 s (TSW4 closes at 5 s; decimation 50),
-case 2, with ``communication__seed`` = 1..N (each run a full co-simulation: power flow,
-FMU start-up, 6.5 s of steps, metrics, results written).  The same sweep runs, each time into
+The sweep: the single-event study (``scenarios/single_event.toml``: 25 s, TSW4 closes at
+5 s, SSW1 opens at 15 s; decimation 50), case 2, with ``communication__seed`` = 1..N (each
+run a full co-simulation: set-up, FMU start-up, the steps, metrics, results written);
+``--stop 6.5`` cuts it to 6.5 s (the operations before it only), the figure of earlier
+versions of this benchmark.  The same sweep runs, each time into
 a fresh output folder, on the local process pool with 1 worker, with 2 workers, and on a
 ``dask.distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True)``, in
 this one process.  Each figure is wall time from the call of :func:`run_sweep` to its
@@ -32,9 +34,12 @@ from orchestrator.studies.sweep import SweepSpec, run_sweep
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def make_spec(n_runs: int) -> SweepSpec:
+def make_spec(n_runs: int, stop: float | None = None) -> SweepSpec:
     base = scenario.load(ROOT / "scenarios" / "single_event.toml")
-    base = base.with_changes(stop_time=6.5, operations=base.operations[:1], decimation=50)
+    base = base.with_changes(decimation=50)
+    if stop is not None:
+        ops = [op for op in base.operations if op.time < stop]
+        base = base.with_changes(stop_time=stop, operations=ops)
     return SweepSpec(base, grid={"seed": list(range(1, n_runs + 1))})
 
 
@@ -47,11 +52,16 @@ def timed(spec: SweepSpec, out: Path, **kw):
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=40, help="runs in the sweep")
+    ap.add_argument("--stop", type=float, default=None, help="cut the runs to S s")
     ap.add_argument("--out", default=None, help="folder for the sweeps' outputs (default: temp)")
     args = ap.parse_args(argv)
-    spec = make_spec(args.runs)
+    spec = make_spec(args.runs, args.stop)
+    base = spec.base_scenario()
     root = Path(args.out or tempfile.mkdtemp(prefix="bench_sweep_"))
-    print(f"{args.runs} runs of single-event 6.5 s; CPUs: {os.cpu_count()}; outputs in {root}")
+    print(
+        f"{args.runs} runs of single-event {base.stop_time:g} s "
+        f"({len(base.operations)} operations); CPUs: {os.cpu_count()}; outputs in {root}"
+    )
 
     def report(label: str, n_workers: int, run) -> float:
         load_before = os.getloadavg()[0]
