@@ -14,17 +14,19 @@ Three measurements, each in fresh processes:
    what the cache saves, and the floor: a process that only imports the master (numpy,
    pandas, fmpy);
 3. a sweep (``run_sweep``, local pool) of the single-event study cut to one operation,
-   over the FFC model error ``e`` and the delay ``dT_d``, with an empty cache and a warm
-   one: the set-up of every run in its worker, from the call of the run to its first step,
+   over the FFC model error ``e`` and the delay ``dT_d``, with an empty cache, a warm one,
+   and an empty one that the sweep's parent fills first (``ffc.prepare``, timed): the
+   set-up of every run in its worker, from the call of the run to its first step,
    the first run on each worker included (a worker imports its runner's module,
    ``benchmarks/bench_setup_runner.py``, which imports what the default runner does, before
    its first run: that start-up is printed per worker).
 
 The times come from ``orchestrator.cosim.timeline`` marks (``MGCOSIM_TIMELINE``): the parent
 takes the clock just before it starts the process; the child marks each set-up stage; the
-first step is marked where the master starts stepping (its progress bar is created just
-before the first ``doStep``; a ``"first step"`` mark of the master itself is used when it
-has one).  A cold run is stopped once it has taken its first step.
+first step is marked where the master starts stepping (:func:`install_first_step_marks`:
+after the compiled engine's ``CoreSystem.start``, or when the Python engine creates its
+progress bar just before the first ``doStep``; a ``"first step"`` mark of the master itself
+counts too).  A cold run is stopped once it has taken its first step.
 """
 
 from __future__ import annotations
@@ -54,14 +56,67 @@ STAGES = {
 # ---------------------------------------------------------------- in the child processes
 
 
-def _hook_first_step() -> None:
-    """Mark "first step" when the master creates its progress bar (just before stepping)."""
-    import tqdm
-
+def _mark_core(core) -> None:
+    """The compiled engine: its ``CoreSystem.start`` instantiates and initializes every FMU;
+    the next call steps, so its return is the first step."""
     from orchestrator.cosim import timeline
 
+    start = core.CoreSystem.start
+    if getattr(start, "_mgcosim_marks", False):
+        return
+
+    def marked(self, *args, **kwargs):
+        rc = start(self, *args, **kwargs)
+        timeline.mark("first step")
+        return rc
+
+    marked._mgcosim_marks = True
+    core.CoreSystem.start = marked
+
+
+class _CoreHook:
+    """A meta-path finder that marks the compiled engine's first step when its module loads
+    (so the hook imports nothing before the command does)."""
+
+    name = "orchestrator.cosim.core"
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname != self.name:
+            return None
+        import importlib.machinery
+
+        spec = importlib.machinery.PathFinder.find_spec(fullname, path)
+        if spec is None or spec.loader is None:
+            return None
+        exec_module = spec.loader.exec_module
+
+        def exec_and_mark(module):
+            exec_module(module)
+            _mark_core(module)
+
+        spec.loader.exec_module = exec_and_mark
+        return spec
+
+
+def install_first_step_marks() -> None:
+    """Mark "first step" where the master starts stepping: after the compiled engine's
+    ``CoreSystem.start``, or when the Python engine creates its progress bar (just before
+    its first ``doStep``).  A ``"first step"`` mark of the master itself counts too."""
+    if "orchestrator.cosim.core" in sys.modules:
+        _mark_core(sys.modules["orchestrator.cosim.core"])
+    elif not any(isinstance(f, _CoreHook) for f in sys.meta_path):
+        sys.meta_path.insert(0, _CoreHook())
+    import tqdm
+
+    if getattr(tqdm.tqdm, "_mgcosim_marks", False):
+        return
+
     class _Marked(tqdm.tqdm):
+        _mgcosim_marks = True
+
         def __init__(self, *args, **kwargs):
+            from orchestrator.cosim import timeline
+
             timeline.mark("first step")
             super().__init__(*args, **kwargs)
 
@@ -72,7 +127,7 @@ def _child(argv: list[str]) -> int:
     from orchestrator.cosim import timeline
 
     timeline.mark("cli")
-    _hook_first_step()
+    install_first_step_marks()
     from orchestrator.cli import main
 
     return main(argv)
@@ -108,6 +163,8 @@ def cold_run(cache_dir: Path | None, work: Path, tag: str) -> dict[str, float]:
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", "run"]
     cmd += [str(ROOT / "scenarios" / "single_event.toml"), "--case", "1"]
     cmd += ["--out", str(work / f"{tag}.out")]
+    if (ROOT / "orchestrator" / "cosim" / "core.py").exists():
+        cmd.append("--no-progress")  # the compiled engine's first step is marked without it
     t0 = time.time()
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:

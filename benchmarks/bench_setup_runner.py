@@ -12,30 +12,17 @@ from orchestrator.cosim import timeline
 
 timeline.mark("runner import start")
 
-import tqdm  # noqa: E402  (the bar that marks the first step: start-up, not the run)
+from bench_setup import install_first_step_marks  # noqa: E402
 
 from orchestrator.analysis import ffc  # noqa: E402
+
+install_first_step_marks()  # start-up, not the run
 
 timeline.mark("runner imported")
 
 
-def _hook_first_step() -> None:
-    """Mark "first step" when the master creates its progress bar (just before stepping)."""
-    if getattr(tqdm.tqdm, "_mgcosim_marks", False):
-        return
-
-    class _Marked(tqdm.tqdm):
-        _mgcosim_marks = True
-
-        def __init__(self, *args, **kwargs):
-            timeline.mark("first step")
-            super().__init__(*args, **kwargs)
-
-    tqdm.tqdm = _Marked
-
-
 def timed_simulate(scn, out=None, progress=False):
-    """``ffc.simulate`` with a progress bar (whose creation marks the first step)."""
+    """``ffc.simulate`` with the first step marked (the Python engine's mark is its
+    progress bar, so that engine runs with one)."""
     timeline.mark("run start")
-    _hook_first_step()
-    return ffc.simulate(scn, out=out, progress=True)
+    return ffc.simulate(scn, out=out, progress=scn.engine == "python")
