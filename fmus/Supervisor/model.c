@@ -61,6 +61,32 @@ static Filter *filter_of(ModelInstance *comp, int kind, int j, int k) {
     return kind == KIND_S ? &DATA.fs[j][k] : &DATA.fh[j][k];
 }
 
+
+/* ------------------------------------------------ exact stepping: types */
+
+/* The largest state-space block stepped exactly: an FFC filter (NC) or the SFC (3), plus
+ * the two augmented input states of the discretization. */
+#define NMAX (DIM_NC > 3 ? DIM_NC : 3)
+#define AUG (NMAX + 2)
+/* a step within this relative difference of a discretization's step reuses it (the
+ * runtime's sub-steps t_end - t differ from the communication step in the last bits) */
+#define H_REL 1e-7
+
+/* x(t + dt) = phi x(t) + g0 u(t) + g1 (u(t + dt) - u(t)), exact for u linear over the step;
+ * valid for the step dt and the coefficients key[0 .. nkey - 1] it was computed from */
+typedef struct {
+    int valid, nkey;
+    double dt, key[NMAX + 1];
+    double phi[NMAX * NMAX], g0[NMAX], g1[NMAX];
+} Disc;
+
+/* comp->res: the two most recent discretizations of every filter and of the SFC, and the
+ * inputs at the start of the step being taken */
+typedef struct {
+    Disc fs[DIM_NOP][DIM_G][2], fh[DIM_NOP][DIM_I][2], sfc[2];
+    double df0, nr0[DIM_NOP];
+} Stepper;
+
 static int op_id(ModelInstance *comp, int j) { return IA(op_id, j); }
 
 /* Routh-Hurwitz test of p(s) = sum_{k=0}^{n} p[k] s^k with p[n] > 0.  Returns 1 if every
@@ -206,11 +232,19 @@ static void commit_slot(ModelInstance *comp, int j, const Filter *fs, const Filt
 }
 
 fmi2Status model_instantiate(ModelInstance *comp) {
-    (void)comp;
+    /* the exact stepper's discretizations (derived data, not part of the FMU state) */
+    comp->res = model_calloc(comp, 1, sizeof(Stepper));
+    if (!comp->res) {
+        log_error(comp, "Supervisor: out of memory");
+        return fmi2Error;
+    }
     return fmi2OK;
 }
 
-void model_free(ModelInstance *comp) { (void)comp; }
+void model_free(ModelInstance *comp) {
+    model_freemem(comp, comp->res);
+    comp->res = NULL;
+}
 
 fmi2Status model_validate(ModelInstance *comp) {
     const int before_init = (comp->state & (ST_INSTANTIATED | ST_INITIALIZATION)) != 0;
@@ -369,6 +403,220 @@ fmi2Status model_outputs(ModelInstance *comp) {
         RA(sfc_ig, i) = -(RA(beta, i) * zs + RA(gamma, i) * hs);
         RA(ffc_ig, i) = ffc;
         RA(dFR_ig, i) = RA(sfc_ig, i) + ffc;
+    }
+    return fmi2OK;
+}
+
+/* ------------------------------------------------ exact stepping (Co-Simulation) */
+
+/* c = a b, m x m row-major */
+static void mat_mul(int m, const double *a, const double *b, double *c) {
+    int i, j, k;
+    for (i = 0; i < m; i++) {
+        for (j = 0; j < m; j++) {
+            double acc = 0.0;
+            for (k = 0; k < m; k++) acc += a[i * m + k] * b[k * m + j];
+            c[i * m + j] = acc;
+        }
+    }
+}
+
+/* E = e^M (m x m, row-major): scaling and squaring, Taylor series of the scaled matrix
+ * (1-norm <= 1/2, terms summed until they are below 1e-18 of the sum) */
+static void expm(int m, const double *M, double *E) {
+    double S[AUG * AUG], T[AUG * AUG], U[AUG * AUG], norm = 0.0, scale;
+    int i, j, k, s = 0;
+    for (j = 0; j < m; j++) {
+        double col = 0.0;
+        for (i = 0; i < m; i++) col += fabs(M[i * m + j]);
+        if (col > norm) norm = col;
+    }
+    while (norm > 0.5 && s < 1000) {
+        norm *= 0.5;
+        s++;
+    }
+    scale = ldexp(1.0, -s);
+    for (k = 0; k < m * m; k++) {
+        S[k] = M[k] * scale;
+        T[k] = S[k];
+        E[k] = S[k];
+    }
+    for (i = 0; i < m; i++) E[i * m + i] += 1.0;
+    for (k = 2; k <= 40; k++) {
+        double tmax = 0.0, emax = 0.0;
+        mat_mul(m, T, S, U);
+        for (i = 0; i < m * m; i++) {
+            T[i] = U[i] / k;
+            E[i] += T[i];
+            if (fabs(T[i]) > tmax) tmax = fabs(T[i]);
+            if (fabs(E[i]) > emax) emax = fabs(E[i]);
+        }
+        if (tmax <= 1e-18 * emax) break;
+    }
+    for (k = 0; k < s; k++) {
+        mat_mul(m, E, E, U);
+        memcpy(E, U, (size_t)(m * m) * sizeof(double));
+    }
+}
+
+/* The discretization of x' = A x + B u (n states) for a step dt with u linear over it: the
+ * exponential of the augmented system [x; u; u'] (u' constant). */
+static void discretize(int n, const double *A, const double *B, double dt, Disc *out) {
+    const int m = n + 2;
+    double M[AUG * AUG], E[AUG * AUG];
+    int i, j;
+    memset(M, 0, sizeof M);
+    for (i = 0; i < n; i++) {
+        for (j = 0; j < n; j++) M[i * m + j] = A[i * n + j] * dt;
+        M[i * m + n] = B[i] * dt;
+    }
+    M[n * m + n + 1] = dt; /* u' = v */
+    expm(m, M, E);
+    for (i = 0; i < n; i++) {
+        for (j = 0; j < n; j++) out->phi[i * n + j] = E[i * m + j];
+        out->g0[i] = E[i * m + n];
+        out->g1[i] = E[i * m + n + 1] / dt; /* v = (u(t + dt) - u(t)) / dt */
+    }
+}
+
+/* The discretization of a filter in controllable canonical form (order n >= 1).  Companion
+ * matrices of fast filters have huge entries (a_0 = prod |p|); the exponential is taken of
+ * the balanced matrix D^-1 A D, D = diag(w^k), w = a_0^(1/n) (the poles' geometric mean),
+ * whose entries are of the order of the poles, and mapped back. */
+static void disc_filter(const Filter *f, double dt, Disc *out) {
+    const int n = f->n;
+    double A[NMAX * NMAX], B[NMAX], d[NMAX], w;
+    int i, j;
+    w = pow(f->a[0], 1.0 / n);
+    if (!(w >= 1e-100 && w <= 1e100)) w = w > 1e100 ? 1e100 : 1e-100;
+    d[0] = 1.0;
+    for (i = 1; i < n; i++) d[i] = d[i - 1] * w;
+    memset(A, 0, sizeof A);
+    memset(B, 0, sizeof B);
+    for (i = 0; i + 1 < n; i++) A[i * n + i + 1] = w; /* 1 * d[i+1] / d[i] */
+    for (j = 0; j < n; j++) A[(n - 1) * n + j] = -f->a[j] * d[j] / d[n - 1];
+    B[n - 1] = 1.0 / d[n - 1];
+    discretize(n, A, B, dt, out);
+    for (i = 0; i < n; i++) {
+        for (j = 0; j < n; j++) out->phi[i * n + j] *= d[i] / d[j];
+        out->g0[i] *= d[i];
+        out->g1[i] *= d[i];
+    }
+}
+
+/* The SFC states (x_I, z, h) driven by df (see model_derivatives). */
+static void disc_sfc(ModelInstance *comp, double dt, Disc *out) {
+    const double tl = R(T_L), th = R(T_H);
+    const double A[9] = {0.0,          0.0,       0.0,        R(I_f) / tl, -1.0 / tl,
+                         0.0,          R(I_f) / th, -1.0 / th, -1.0 / th};
+    const double B[3] = {1.0, R(P_f) / tl, R(P_f) / th};
+    discretize(3, A, B, dt, out);
+}
+
+/* The entry of pair for (key, dt), made the most recent (pair[0]); NULL if there is none
+ * (then pair[0] is free for it and the other one the previous most recent). */
+static Disc *find_disc(Disc *pair, const double *key, int nkey, double dt) {
+    int e, c;
+    for (e = 0; e < 2; e++) {
+        Disc *p = &pair[e];
+        int same = p->valid && p->nkey == nkey && fabs(p->dt - dt) <= H_REL * dt;
+        for (c = 0; same && c < nkey; c++) same = p->key[c] == key[c];
+        if (!same) continue;
+        if (e == 1) {
+            const Disc t = pair[0];
+            pair[0] = pair[1];
+            pair[1] = t;
+        }
+        return &pair[0];
+    }
+    pair[1] = pair[0];
+    pair[0].valid = 0;
+    return NULL;
+}
+
+/* x <- phi x + g0 u0 + g1 du (n states); 0 if a state is not finite */
+static int advance(const Disc *D, int n, double *x, double u0, double du) {
+    double y[NMAX];
+    int i, j;
+    for (i = 0; i < n; i++) {
+        double acc = D->g0[i] * u0 + D->g1[i] * du;
+        for (j = 0; j < n; j++) acc += D->phi[i * n + j] * x[j];
+        y[i] = acc;
+    }
+    for (i = 0; i < n; i++) {
+        if (!isfinite(y[i])) return 0;
+        x[i] = y[i];
+    }
+    return 1;
+}
+
+/* The runtime's step of the states over [t, t + dt] (MODEL_STEP in model.h): phase 0 takes
+ * the inputs at t, phase 1 those at t + dt (linear in between) and advances every state
+ * exactly.  A filter at rest (zero states, zero input over the step) stays at rest. */
+fmi2Status model_step(ModelInstance *comp, double dt, int phase) {
+    Stepper *st = (Stepper *)comp->res;
+    double du;
+    int j, kind, k, c;
+    if (phase == 0) {
+        st->df0 = coi_deviation(comp);
+        for (j = 0; j < DIM_NOP; j++) st->nr0[j] = RA(nr, j);
+        return fmi2OK;
+    }
+    {
+        const double key[4] = {R(P_f), R(I_f), R(T_L), R(T_H)};
+        double x[3];
+        Disc *D = find_disc(st->sfc, key, 4, dt);
+        if (!D) {
+            D = &st->sfc[0];
+            disc_sfc(comp, dt, D);
+            memcpy(D->key, key, sizeof key);
+            D->nkey = 4;
+            D->dt = dt;
+            D->valid = 1;
+        }
+        x[0] = R(x_I);
+        x[1] = R(z);
+        x[2] = R(h);
+        du = coi_deviation(comp) - st->df0;
+        if (!advance(D, 3, x, st->df0, du)) {
+            log_error(comp, "Supervisor: the SFC states are not finite at t = %.9g",
+                      comp->s.time);
+            return fmi2Error;
+        }
+        R(x_I) = x[0];
+        R(z) = x[1];
+        R(h) = x[2];
+    }
+    for (j = 0; j < DIM_NOP; j++) {
+        const double u0 = st->nr0[j];
+        du = RA(nr, j) - u0;
+        for (kind = KIND_S; kind <= KIND_H; kind++) {
+            for (k = 0; k < n_dg(kind); k++) {
+                const Filter *f = filter_of(comp, kind, j, k);
+                double *x = states_of(comp, kind, j, k);
+                Disc *pair = kind == KIND_S ? st->fs[j][k] : st->fh[j][k];
+                Disc *D;
+                int rest = u0 == 0.0 && du == 0.0;
+                if (f->n <= 0 || f->n > DIM_NC) continue;
+                for (c = 0; rest && c < f->n; c++) rest = x[c] == 0.0;
+                if (rest) continue;
+                D = find_disc(pair, f->a, f->n, dt);
+                if (!D) {
+                    D = &pair[0];
+                    disc_filter(f, dt, D);
+                    memcpy(D->key, f->a, (size_t)f->n * sizeof(double));
+                    D->nkey = f->n;
+                    D->dt = dt;
+                    D->valid = 1;
+                }
+                if (!advance(D, f->n, x, u0, du)) {
+                    log_error(comp, "Supervisor: the states of the FFC of %s %d, slot %d are "
+                                    "not finite at t = %.9g",
+                              KIND_DG[kind], k + 1, j + 1, comp->s.time);
+                    return fmi2Error;
+                }
+            }
+        }
     }
     return fmi2OK;
 }

@@ -23,4 +23,12 @@ typedef struct {
     double t0;                 /* start time (first sample) */
 } ModelData;
 
+/* The filters are linear: Co-Simulation steps them exactly (each filter and the SFC
+ * discretized once per step size with the matrix exponential, for inputs linear over the
+ * step) instead of RK4 sub-steps.  runtime.c calls model_step (in model.c) in place of RK4:
+ * phase 0 with the inputs at the step's start, phase 1 with those at its end. */
+#define MODEL_STEP 1
+struct ModelInstance;
+fmi2Status model_step(struct ModelInstance *comp, double h, int phase);
+
 #endif

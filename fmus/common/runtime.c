@@ -1045,9 +1045,19 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal
 
 /* ---------------------------------------------------- Co-Simulation */
 
-/* One classic Runge-Kutta step of size h for the states, inputs held constant. */
+/* One classic Runge-Kutta step of size h for the states, inputs held constant.  A model
+ * whose model.h defines MODEL_STEP advances its states itself (model_step, e.g. linear
+ * filters discretized exactly): it gets the inputs at the step's start (phase 0), then at
+ * its end (phase 1, inputs linear in between). */
 static fmi2Status rk4(ModelInstance *comp, double h) {
-#if N_STATES > 0
+#if defined(MODEL_STEP)
+    const double t0 = comp->s.time;
+    extrapolate_inputs(comp, t0);
+    if (model_step(comp, h, 0) != fmi2OK) return fmi2Error;
+    comp->s.time = t0 + h;
+    extrapolate_inputs(comp, t0 + h);
+    return model_step(comp, h, 1);
+#elif N_STATES > 0
     double x0[N_STATES], k1[N_STATES], k2[N_STATES], k3[N_STATES];
     double *r = comp->s.r;
     const double t0 = comp->s.time;
