@@ -988,10 +988,10 @@ static void prepare(ModelInstance *comp) {
 }
 
 /* The warm start: the last solution, its mismatch known from the last solve when the
- * mismatch function did not change (minus the change of the DG currents), or the linear
- * extrapolation 2 v - v_prev of the last two solutions (same switch states) when that has a
- * smaller mismatch.  Returns 1 when net->F holds the mismatch at net->x (squared norm in
- * *s2_out, largest component in *fm_out). */
+ * mismatch function did not change (minus the change of the DG currents), or the
+ * extrapolation of the last solutions (same switch states; quadratic 3 v - 3 v_1 + v_2 from
+ * three, linear 2 v - v_1 from two) when that has a smaller mismatch.  Returns 1 when net->F
+ * holds the mismatch at net->x (squared norm in *s2_out, largest component in *fm_out). */
 static int warm_start(ModelInstance *comp, double *s2_out, double *fm_out) {
     Net *net = NET;
     const NetData *d = &net->d;
@@ -1010,11 +1010,23 @@ static int warm_start(ModelInstance *comp, double *s2_out, double *fm_out) {
     s2 = norms(net, net->F, &fm);
     *s2_out = s2;
     *fm_out = fm;
-    if (fm <= R(tol) || !DATA.have_prev) return 1;
+    if (fm <= R(tol) || DATA.have_prev < 1) return 1;
     for (i = 0; i < n; i++) {
-        const int ok = net->live[i] && (DATA.v_prev_re[i] != 0.0 || DATA.v_prev_im[i] != 0.0);
-        net->xt[2 * i] = ok ? 2.0 * net->x[2 * i] - DATA.v_prev_re[i] : net->x[2 * i];
-        net->xt[2 * i + 1] = ok ? 2.0 * net->x[2 * i + 1] - DATA.v_prev_im[i] : net->x[2 * i + 1];
+        const double vr = net->x[2 * i], vi = net->x[2 * i + 1];
+        const double ar = DATA.v_prev_re[i], ai = DATA.v_prev_im[i];
+        const double br = DATA.v_prev2_re[i], bi = DATA.v_prev2_im[i];
+        double pr = vr, pi = vi;
+        if (net->live[i] && (ar != 0.0 || ai != 0.0)) {
+            if (DATA.have_prev >= 2 && (br != 0.0 || bi != 0.0)) {
+                pr = 3.0 * (vr - ar) + br;
+                pi = 3.0 * (vi - ai) + bi;
+            } else {
+                pr = 2.0 * vr - ar;
+                pi = 2.0 * vi - ai;
+            }
+        }
+        net->xt[2 * i] = pr;
+        net->xt[2 * i + 1] = pi;
     }
     s2p = residual(comp, net->xt, net->Ft, &fmp);
     if (s2p < s2) {
@@ -1071,10 +1083,16 @@ static fmi2Status solve(ModelInstance *comp) {
     same_sw = DATA.have_solution;
     for (k = 0; same_sw && k < DIM_N_SW; k++) same_sw = DATA.key_int[k] == (BA(sw, k) ? 1 : 0);
     if (same_sw) {
+        if (DATA.have_prev >= 1) {
+            memcpy(DATA.v_prev2_re, DATA.v_prev_re, sizeof DATA.v_re);
+            memcpy(DATA.v_prev2_im, DATA.v_prev_im, sizeof DATA.v_im);
+        }
         memcpy(DATA.v_prev_re, DATA.v_re, sizeof DATA.v_re);
         memcpy(DATA.v_prev_im, DATA.v_im, sizeof DATA.v_im);
+        DATA.have_prev = DATA.have_prev >= 1 ? 2 : 1;
+    } else {
+        DATA.have_prev = 0;
     }
-    DATA.have_prev = same_sw;
     for (i = 0; i < net->n; i++) {
         DATA.v_re[i] = net->x[2 * i];
         DATA.v_im[i] = net->x[2 * i + 1];
@@ -1180,6 +1198,19 @@ int model_check_state(ModelInstance *comp, const ModelState *s) {
         if (!isfinite(d->v_re[k]) || !isfinite(d->v_im[k])) {
             log_error(comp, "Network: fmi2DeSerializeFMUstate: kept voltage of node %d is not "
                       "finite", k + 1);
+            return 0;
+        }
+    }
+    if (d->have_prev < 0 || d->have_prev > 2) {
+        log_error(comp, "Network: fmi2DeSerializeFMUstate: have_prev = %d is not 0, 1 or 2",
+                  d->have_prev);
+        return 0;
+    }
+    for (k = 0; k < DIM_N_NODE; k++) {
+        if (!isfinite(d->v_prev_re[k]) || !isfinite(d->v_prev_im[k]) ||
+            !isfinite(d->v_prev2_re[k]) || !isfinite(d->v_prev2_im[k])) {
+            log_error(comp, "Network: fmi2DeSerializeFMUstate: previous voltage of node %d is "
+                      "not finite", k + 1);
             return 0;
         }
     }
