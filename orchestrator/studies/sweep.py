@@ -977,8 +977,9 @@ class _LocalPool:
     """``workers`` worker processes (:class:`_Worker`) fed by the sweep process.
 
     A run past its timeout has its process ended and is recorded failed; a run whose
-    process dies is retried once (on another worker if there is one), then recorded
-    failed with the causes; the worker is replaced either way.
+    process dies is retried once (on another worker if one is free, else in the new
+    process of the same worker), then recorded failed with the causes; the worker is
+    replaced either way.
     """
 
     def __init__(self, workers: int):
@@ -994,7 +995,7 @@ class _LocalPool:
             if done is not None:  # it finished just before its worker died
                 on_done(task, done)
                 return
-            causes.setdefault(task["id"], []).append(f"{cause} on {w.label}")
+            causes.setdefault(task["id"], []).append(f"{cause} on {w.label} (pid {w.pid})")
             if len(causes[task["id"]]) < MAX_STARTS:
                 todo.appendleft(dict(task, avoid=w.label))
             else:
@@ -1034,14 +1035,13 @@ class _LocalPool:
 
     @staticmethod
     def _pick(todo: collections.deque, w: _Worker, pool: list[_Worker]) -> dict | None:
-        """The next task for worker ``w``: a retried run goes to another worker if one
-        is busy (it will be free) or idle; ``w`` takes it only when it is the only one."""
+        """The next task for the idle worker ``w``: a run retried after its worker died goes
+        to another worker if one is idle now, else to ``w`` (a new process by then)."""
+        others_idle = any(o is not w and o.task is None for o in pool)
         for task in todo:
-            if task.get("avoid") != w.label:
+            if task.get("avoid") != w.label or not others_idle:
                 todo.remove(task)
                 return task
-        if len(pool) == 1:
-            return todo.popleft()
         return None
 
 
