@@ -11,8 +11,9 @@ Python-side cost is the same in every row):
 * "call overhead": set the DG Norton currents to the values they already have and read
   every Real output.  Nothing is solved (the inputs did not change); this is the cost of the
   two fmi2 calls from Python, which a compiled master does not pay;
-* "solve": change the Norton currents (a small change, as from one step to the next) and
-  read every output; "solve only" is that minus the call overhead;
+* "solve": change the Norton currents (by a random 1e-4 of their values: a change as from
+  one step to the next, but not a smooth one, so that the solver's extrapolated start does
+  not help) and read every output; "solve only" is that minus the call overhead;
 * "solve, new topology": toggle a switch (Y rebuilt, Jacobian refactorized) and read;
 * "doStep h with changed inputs + read outputs": the full per-step cost for a master;
 * "replay": the Network inputs of a real run, the single-event scenario's first operation
@@ -46,6 +47,7 @@ from orchestrator.microgrid import builder, scenario  # noqa: E402
 from orchestrator.microgrid.scenario import DEFAULT_STEP, Operation  # noqa: E402
 
 T_OP, STOP = 0.5, 1.5
+N_SETS = 64
 
 
 class FmiError(RuntimeError):
@@ -151,9 +153,17 @@ def main(argv: list[str] | None = None) -> int:
     out_vr = (ctypes.c_uint * len(out_names))(*[d.vr[x] for x in out_names])
     out = (ctypes.c_double * len(out_names))()
     start = [float(d.var[x].start) for x in in_names]
+    # 64 input sets, each current off its start value by a random 1e-4 (relative): from one
+    # set to the next the change is not smooth, so neither extrapolated start helps
+    rng = np.random.default_rng(1)
     vals = [
-        (ctypes.c_double * len(in_names))(*[s * (1 + 1e-4 * ((k % 7) - 3)) for s in start])
-        for k in range(7)
+        (ctypes.c_double * len(in_names))(
+            *[
+                s * (1 + 1e-4 * u)
+                for s, u in zip(start, rng.uniform(-1, 1, len(start)), strict=True)
+            ]
+        )
+        for k in range(N_SETS)
     ]
     sw_vr = (ctypes.c_uint * 1)(d.vr["sw[8]"])  # TSW1
     sw_val = [(ctypes.c_int * 1)(0), (ctypes.c_int * 1)(1)]
@@ -166,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # the status of every call is checked; the checks cost the same in every row
     def solve(k):
-        check(d, set_real(c, in_vr, n_in, vals[k % 7]), "fmi2SetReal")
+        check(d, set_real(c, in_vr, n_in, vals[k % N_SETS]), "fmi2SetReal")
         check(d, get_real(c, out_vr, n_out, out), "fmi2GetReal")
 
     def same(k):
@@ -178,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
         check(d, get_real(c, out_vr, n_out, out), "fmi2GetReal")
 
     def step_changed(k):
-        check(d, set_real(c, in_vr, n_in, vals[k % 7]), "fmi2SetReal")
+        check(d, set_real(c, in_vr, n_in, vals[k % N_SETS]), "fmi2SetReal")
         check(d, do_step(c, t[0], h, 1), f"fmi2DoStep at t = {t[0]:.6f}")
         t[0] += h
         check(d, get_real(c, out_vr, n_out, out), "fmi2GetReal")
@@ -198,8 +208,9 @@ def main(argv: list[str] | None = None) -> int:
     same(0)
     overhead = _median_us(same, args.n)
     res["call overhead: same inputs set, outputs read (no solve)"] = overhead
-    res["solve: DG currents changed, outputs read"] = _median_us(solve, args.n)
-    res["  solve only (minus the call overhead)"] = res["solve: DG currents changed, outputs read"] - overhead
+    changed = _median_us(solve, args.n)
+    res["solve: DG currents changed, outputs read"] = changed
+    res["  solve only (minus the call overhead)"] = changed - overhead
     res["solve, new topology (a switch toggled)"] = _median_us(solve_topology, args.n // 4)
     check(d, set_bool(c, sw_vr, 1, sw_val[0]), "fmi2SetBoolean")
     res[f"doStep h = {h * 1e3:g} ms with changed inputs + outputs read"] = _median_us(
@@ -234,7 +245,9 @@ def replay(args, path, h: float) -> None:
     raw, c = d.raw, d.c
     names = list(cur)
     in_vr = (ctypes.c_uint * len(names))(*[d.vr[x] for x in names])
-    out_names = [v.name for v in d.md.modelVariables if v.causality == "output" and v.type == "Real"]
+    out_names = [
+        v.name for v in d.md.modelVariables if v.causality == "output" and v.type == "Real"
+    ]
     out_vr = (ctypes.c_uint * len(out_names))(*[d.vr[x] for x in out_names])
     out = (ctypes.c_double * len(out_names))()
     rows = np.column_stack([cur[x] for x in names])
