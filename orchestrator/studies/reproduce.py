@@ -525,7 +525,7 @@ def _fig12_lines(s: dict, ratios: pd.DataFrame) -> list[str]:
         wins = "none" if r["wins_up_to_s"] is None else f"{_num(r['wins_up_to_s'], 'g')} s"
         lines.append(
             f"| case {r['case']} | {r['metric']} | {_pct(r['below_pct'], '.0f')} "
-            f"({r['below']} of {r['n']}) | {wins} | {_num(r['max'], '.3f')} | {at} |"
+            f"({r['below']} of {r['n']}) | {wins} | {_num(r['max'], '.4g')} | {at} |"
         )
     lines.append("")
     holds = [r for r in stats if r["below"] == r["n"] and r["failed"] == 0 and r["n"] > 0]
