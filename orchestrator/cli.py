@@ -44,6 +44,13 @@ def _fmus_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fmus_system(args: argparse.Namespace) -> int:
+    from orchestrator.studies import system_fmu
+
+    print(system_fmu.system_fmu_command(args.scenario, args.out, case=args.case))
+    return 0
+
+
 def _fmus_check(args: argparse.Namespace) -> int:
     from orchestrator.microgrid import checks
 
@@ -132,6 +139,19 @@ def build_parser() -> argparse.ArgumentParser:
         "check", help="validate every FMU and run its flat (undisturbed) test in CS and ME"
     )
     fc.set_defaults(func=_fmus_check)
+    fs = fsub.add_parser(
+        "system",
+        help="write the whole microgrid of a scenario as one FMI 2.0 Co-Simulation FMU",
+        description="Write the test microgrid of a scenario as one system FMU: the unit FMUs "
+        "and the system description in its resources, the compiled core as its binary and "
+        "sources. Stepped by any importer at a step H that is a multiple of the scenario's "
+        "step h, it reproduces 'mgcosim run' (switch operations and FFC deliveries apply "
+        "inside at their exact times unless its parameter 'schedule' is false).",
+    )
+    fs.add_argument("scenario", metavar="SCENARIO.toml")
+    fs.add_argument("out", metavar="OUT.fmu")
+    fs.add_argument("--case", type=int, choices=[1, 2, 3, 4], help="override the case")
+    fs.set_defaults(func=_fmus_system)
     f.set_defaults(func=lambda a: (f.print_help(), 0)[1])
 
     r = sub.add_parser(

@@ -118,23 +118,17 @@ def plot_fig12(ratios: pd.DataFrame, e_values, d_values, path: str | Path) -> li
     keys = [f"{k} / case {c}" for c in (2, 3, 4) for k in ("df_pk", "df_rms")]
     fig, axes = plt.subplots(3, 2, figsize=(11, 12), squeeze=False)
     panels = []
-    extent = [min(d_values), max(d_values), min(e_values), max(e_values)]
+    d = np.asarray(d_values, dtype=float)
+    e = np.asarray(e_values, dtype=float)
     for a, key in zip(axes.ravel(), keys, strict=True):
         grid = ratios.pivot_table(index="e", columns="dT_d", values=key, dropna=False)
         z = grid.reindex(index=list(e_values), columns=list(d_values)).to_numpy(dtype=float)
-        im = a.imshow(
-            np.ma.masked_invalid(z), origin="lower", aspect="auto", cmap="viridis", extent=extent
-        )
+        # cells centred on the grid points (the grid need not be uniform)
+        im = a.pcolormesh(d, e, np.ma.masked_invalid(z), shading="nearest", cmap="viridis")
         finite = z[np.isfinite(z)]
         contour = bool(min(z.shape) >= 2 and finite.size and finite.min() < 1.0 < finite.max())
         if contour:
-            a.contour(
-                np.asarray(d_values, dtype=float),
-                np.asarray(e_values, dtype=float),
-                np.ma.masked_invalid(z),
-                levels=[1.0],
-                colors="r",
-            )
+            a.contour(d, e, np.ma.masked_invalid(z), levels=[1.0], colors="r")
         metric, case = key.split(" / ")
         a.set_xlabel("FFC delay dT_d [s]")
         a.set_ylabel("model error e on T_1g and T_Ei")
