@@ -10,12 +10,11 @@ results to the last bit).
 from __future__ import annotations
 
 import math
-import os
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+from core_build import run_sanitized, sanitized_driver
 
 from orchestrator.cosim import core
 from orchestrator.cosim.delays import LinkModel
@@ -128,40 +127,6 @@ def test_a_unit_that_cannot_be_loaded_is_named(tmp_path):
 # ------------------------------------------------------------------ sanitizers
 
 
-def _gcc_runtime(name: str) -> str:
-    out = subprocess.run(["gcc", f"-print-file-name={name}"], capture_output=True, text=True)
-    return out.stdout.strip()
-
-
-def sanitized_driver(tmp_path: Path) -> Path:
-    """mgcore_run built from the installed core sources with ASan + UBSan."""
-    src = core.sources_dir()
-    exe = tmp_path / "mgcore_run"
-    subprocess.run(
-        ["gcc", "-std=c99", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
-         "-fno-omit-frame-pointer", "-g", "-O1", "-Wall", "-Wextra", "-Werror", "-I", str(src),
-         str(src / "mgcore.c"), str(src / "mgcore_fmi2.c"), str(src / "mgcore_run.c"),
-         "-o", str(exe), "-ldl"],
-        check=True, capture_output=True, text=True,
-    )  # fmt: skip
-    return exe
-
-
-def run_sanitized(args, cwd) -> subprocess.CompletedProcess:
-    env = dict(os.environ)
-    env["ASAN_OPTIONS"] = "detect_leaks=1:halt_on_error=1:abort_on_error=0:exitcode=99"
-    env["UBSAN_OPTIONS"] = "halt_on_error=1:print_stacktrace=1:exitcode=98"
-    env.pop("LD_PRELOAD", None)
-    res = subprocess.run(args, capture_output=True, text=True, timeout=600, cwd=cwd, env=env)
-    reports = [
-        x
-        for x in res.stderr.splitlines()
-        if "Sanitizer" in x or "runtime error:" in x or "LeakSanitizer" in x
-    ]
-    assert res.returncode not in (98, 99) and not reports, res.stderr[-6000:]
-    return res
-
-
 def engine_case(tmp_path: Path, name: str, bad_at: float | None):
     """A short microgrid run as the engine describes it, and its in-process result."""
     base = scenario.shipped("restoration")
@@ -185,8 +150,6 @@ def engine_case(tmp_path: Path, name: str, bad_at: float | None):
 
 @pytest.mark.parametrize("bad_at", [None, 0.1])
 def test_the_core_is_clean_under_sanitizers_with_leak_detection(tmp_path, bad_at):
-    if not Path(_gcc_runtime("libasan.so")).is_absolute():
-        pytest.fail("gcc has no AddressSanitizer runtime")
     exe = sanitized_driver(tmp_path)
     want = engine_case(tmp_path, "case", bad_at)
     res = run_sanitized([str(exe), "engine", "case.txt", "case.bin", "out.csv"], cwd=tmp_path)
