@@ -102,7 +102,7 @@ this (Python 3.11, distributed 2026.11):
   (every run in flight fails with ``BrokenProcessPool``, without saying which run killed
   it); a running task cannot be stopped (``Future.cancel`` only cancels pending ones);
   there is no parent watch (a worker busy with a run outlives a sweep killed with
-  SIGKILL and finishes the run behind the restarted sweep's back).
+  SIGKILL, finishes the run behind the restarted sweep's back, and then stays).
 * ``distributed.LocalCluster``: does detect a dead worker (the nanny restarts it and the
   scheduler reschedules its runs, up to ``distributed.scheduler.allowed-failures``), has a
   parent watch (a pipe from the parent) and one BLAS thread
