@@ -144,16 +144,18 @@ def _env(**extra: str) -> dict[str, str]:
     return env
 
 
-def _events(path: Path, pid: int | None = None) -> list[tuple[float, str]]:
+def _read(path: Path) -> list[tuple[float, int, float, str]]:
     from orchestrator.cosim import timeline
 
-    if not path.exists():
-        return []
-    return [(t, e) for t, p, e in timeline.read(path) if pid is None or p == pid]
+    return timeline.read(path) if path.exists() else []
 
 
-def cold_run(cache_dir: Path | None, work: Path, tag: str) -> dict[str, float]:
-    """One ``mgcosim run`` process, stopped after its first step; the time of each mark."""
+Marks = dict[str, tuple[float, float]]  # event -> (wall time, process CPU time)
+
+
+def cold_run(cache_dir: Path | None, work: Path, tag: str) -> Marks:
+    """One ``mgcosim run`` process, stopped after its first step: each mark's wall time
+    since the parent started the process, and the child's CPU time then."""
     log = work / f"{tag}.timeline"
     env = _env(MGCOSIM_TIMELINE=str(log))
     if cache_dir is None:
@@ -169,7 +171,7 @@ def cold_run(cache_dir: Path | None, work: Path, tag: str) -> dict[str, float]:
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         while proc.poll() is None:
-            if any(e == "first step" for _, e in _events(log)):
+            if any(e == "first step" for *_, e in _read(log)):
                 break
             time.sleep(0.005)
         else:
@@ -179,45 +181,56 @@ def cold_run(cache_dir: Path | None, work: Path, tag: str) -> dict[str, float]:
         if proc.poll() is None:
             proc.terminate()
         proc.wait(timeout=60)
-    marks: dict[str, float] = {}
-    for t, e in _events(log):
+    marks: Marks = {}
+    for t, _, cpu, e in _read(log):
         if "first step" not in marks:
-            marks[e] = t - t0
+            marks[e] = (t - t0, cpu)
     return marks
 
 
-def floor(work: Path) -> float:
-    """A process that only imports the master (python, numpy, pandas, fmpy)."""
+def floor() -> tuple[float, float]:
+    """Wall and CPU time of a process that only imports the master (python, numpy,
+    pandas, fmpy)."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run(
         [sys.executable, "-c", "import orchestrator.cosim.master"], env=_env(), check=True
     )
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
-def _stages(marks: dict[str, float], origin: float = 0.0) -> list[tuple[str, float]]:
-    """(stage, duration) in time order; each mark's last time (an event marked twice, such
+def _stages(marks: Marks, origin: tuple[float, float] = (0.0, 0.0)):
+    """(stage, wall, CPU) in time order; each mark's last time (an event marked twice, such
     as one FFC design per operation, ends when its last one does)."""
-    out, last = [], origin
-    for key, t in sorted(marks.items(), key=lambda kv: kv[1]):
+    out, (last_t, last_c) = [], origin
+    for key, (t, c) in sorted(marks.items(), key=lambda kv: kv[1][0]):
         if key in STAGES:
-            out.append((STAGES[key], t - last))
-            last = t
+            out.append((STAGES[key], t - last_t, c - last_c))
+            last_t, last_c = t, c
     return out
 
 
-def print_cold(label: str, runs: list[dict[str, float]]) -> float:
+def print_cold(label: str, runs: list[Marks]) -> float:
     import statistics
 
-    total = [r["first step"] for r in runs]
+    wall = [r["first step"][0] for r in runs]
+    cpu = [r["first step"][1] for r in runs]
     print(
-        f"\n{label}: set-up {statistics.median(total):.3f} s (median of {len(runs)}; "
-        f"{', '.join(f'{x:.3f}' for x in total)})"
+        f"\n{label}: set-up {statistics.median(wall):.3f} s wall, "
+        f"{statistics.median(cpu):.3f} s CPU (medians of {len(runs)}; wall "
+        f"{', '.join(f'{x:.3f}' for x in wall)})"
     )
-    for stage, _ in _stages(runs[0]):
-        vals = [dict(_stages(r)).get(stage, float("nan")) for r in runs]
-        print(f"    {statistics.median(vals):7.3f} s  {stage}")
-    return statistics.median(total)
+    print("       wall       CPU  stage")
+    for stage, _, _ in _stages(runs[0]):
+        rows = [{s: (w, c) for s, w, c in _stages(r)}.get(stage) for r in runs]
+        w = statistics.median(x[0] for x in rows if x)
+        c = statistics.median(x[1] for x in rows if x)
+        print(f"    {w:7.3f}   {c:7.3f}  {stage}")
+    return statistics.median(wall)
 
 
 def sweep_setup(
@@ -238,14 +251,15 @@ def sweep_setup(
     base = base.with_changes(case=1, stop_time=5.2, operations=base.operations[:1], decimation=50)
     spec = SweepSpec(base, grid={"e": [-0.4, 0.0, 0.4], "dT_d": [0.0, 0.1]})
     if prepare:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         from orchestrator.analysis import ffc
 
         n = ffc.prepare(r.scenario for r in spec.expand())
         print(
             f"\nffc.prepare in the sweep's parent ({n['scenarios']} runs, "
             f"{len({r.scenario.ffc.error for r in spec.expand()})} FFC designs per operation, "
-            f"imports included): {time.perf_counter() - t0:.3f} s"
+            f"imports included): {time.perf_counter() - t0:.3f} s wall, "
+            f"{time.process_time() - c0:.3f} s CPU"
         )
     try:
         df = run_sweep(
@@ -260,26 +274,25 @@ def sweep_setup(
     bad = df[df["status"] != "ok"]
     if len(bad):
         raise RuntimeError(f"sweep runs failed: {bad[['name', 'error']].to_dict('records')}")
-    from orchestrator.cosim import timeline
-
-    by_pid: dict[int, list[tuple[float, str]]] = {}
-    for t, pid, e in timeline.read(log):
-        by_pid.setdefault(pid, []).append((t, e))
+    by_pid: dict[int, list[tuple[float, float, str]]] = {}
+    for t, pid, cpu, e in _read(log):
+        by_pid.setdefault(pid, []).append((t, cpu, e))
     runs = []
     for pid, evs in by_pid.items():
-        marks = {e: t for t, e in evs}
+        marks = {e: (t, c) for t, c, e in evs}
         if "runner import start" in marks and "runner imported" in marks:
+            (t0, c0), (t1, c1) = marks["runner import start"], marks["runner imported"]
             print(
                 f"    worker {pid}: start-up import of the runner module (before its first "
-                f"run): {marks['runner imported'] - marks['runner import start']:.3f} s"
+                f"run): {t1 - t0:.3f} s wall, {c1 - c0:.3f} s CPU"
             )
         current: dict | None = None
-        for t, e in evs:
+        for t, c, e in evs:
             if e == "run start":
                 first = all(r["pid"] != pid for r in runs)
-                current = {"pid": pid, "first_on_worker": first, "start": t, "marks": {}}
+                current = {"pid": pid, "first_on_worker": first, "start": (t, c), "marks": {}}
             elif current is not None:
-                current["marks"][e] = t
+                current["marks"][e] = (t, c)
                 if e == "first step":
                     runs.append(current)
                     current = None
@@ -299,25 +312,31 @@ _COLUMNS = {
 
 def print_sweep(label: str, runs: list[dict]) -> float:
     print(f"\n{label}: {len(runs)} runs, set-up of each in its worker (s, from the call of the")
-    print("run to its first step; each column the stage that ends with that mark):")
-    print("    worker  first " + "".join(f"{h:>12}" for h in _COLUMNS.values()) + "       total")
+    print("run to its first step; each column the wall time of the stage that ends with that")
+    print("mark; the total in wall and in CPU time):")
+    heads = "".join(f"{h:>12}" for h in _COLUMNS.values())
+    print("    worker  first" + heads + "  total wall   total CPU")
     worst = 0.0
-    for r in sorted(runs, key=lambda r: r["start"]):
-        durations = dict(_stages(r["marks"], r["start"]))
+    totals = []
+    for r in sorted(runs, key=lambda r: r["start"][0]):
+        durations = {s: w for s, w, _ in _stages(r["marks"], r["start"])}
         cells = [durations.get(STAGES[k]) for k in _COLUMNS]
-        total = r["marks"]["first step"] - r["start"]
-        worst = max(worst, total)
+        wall = r["marks"]["first step"][0] - r["start"][0]
+        cpu = r["marks"]["first step"][1] - r["start"][1]
+        totals.append((r["first_on_worker"], wall, cpu))
+        worst = max(worst, wall)
         print(
             f"    {r['pid']:>6}  {'yes' if r['first_on_worker'] else 'no':>5}"
             + "".join(f"{c:12.3f}" if c is not None else f"{'-':>12}" for c in cells)
-            + f"{total:12.3f}"
+            + f"{wall:12.3f}{cpu:12.3f}"
         )
-    rest = [r["marks"]["first step"] - r["start"] for r in runs if not r["first_on_worker"]]
-    first = [r["marks"]["first step"] - r["start"] for r in runs if r["first_on_worker"]]
-    print(
-        f"    largest: {worst:.3f} s (first run on a worker: {max(first):.3f} s; "
-        f"the others: {max(rest) if rest else float('nan'):.3f} s)"
-    )
+    for first, what in ((True, "first run on a worker"), (False, "the other runs")):
+        sel = [(w, c) for f, w, c in totals if f == first]
+        if sel:
+            print(
+                f"    largest, {what}: {max(w for w, _ in sel):.3f} s wall, "
+                f"{max(c for _, c in sel):.3f} s CPU"
+            )
     return worst
 
 
@@ -344,10 +363,11 @@ def main(argv: list[str] | None = None) -> int:
         env=_env(),
         check=True,
     )
-    fl = sorted(floor(work) for _ in range(args.repeat))
+    fl = [floor() for _ in range(args.repeat)]
+    walls, cpus = sorted(w for w, _ in fl), sorted(c for _, c in fl)
     print(
         f"floor (python + numpy + pandas + fmpy, import of the master): "
-        f"{fl[len(fl) // 2]:.3f} s (median of {len(fl)})"
+        f"{walls[len(fl) // 2]:.3f} s wall, {cpus[len(fl) // 2]:.3f} s CPU (medians of {len(fl)})"
     )
     empty, warm, off = [], [], []
     for k in range(0 if args.no_cold else args.repeat):
