@@ -227,6 +227,8 @@ def source_digest(*modules: Any) -> str:
 
     Any edit of those files gives a new digest, so results computed by older code are not
     served.  It is read once per process (the code a process runs is the code it imported).
+    A module without a readable source file gives a digest of this process alone (its
+    results are cached in memory, and on disk only for itself).
     """
     mods = [sys.modules[m] if isinstance(m, str) else m for m in modules]
     names = tuple(mod.__name__ for mod in mods)
@@ -234,9 +236,11 @@ def source_digest(*modules: Any) -> str:
         out = []
         for mod in mods:
             path = getattr(mod, "__file__", None)
-            if not path:
-                raise ValueError(f"module {mod.__name__} has no source file")
-            out.append((mod.__name__, file_digest(path)))
+            try:
+                out.append((mod.__name__, file_digest(path)))
+            except (OSError, TypeError):  # no readable source (frozen, zipped): a key of
+                # this process alone, so no other process can be served a result of it
+                out.append((mod.__name__, "unreadable", os.getpid(), id(mod), os.urandom(8)))
         _SOURCES[names] = digest(out)
     return _SOURCES[names]
 

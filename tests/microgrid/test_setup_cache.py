@@ -259,6 +259,9 @@ def test_source_digest_and_versions(tmp_path):
     finally:
         for m in mods:
             del sys.modules[m.__name__]
+    # no readable source: a digest of this process alone, not an error
+    frozen = types.ModuleType("mgcosim_test_mod_frozen")
+    assert len(cache.source_digest(frozen)) == 64
     import numpy
 
     assert cache.versions("numpy", "no-such-distribution-x") == {
