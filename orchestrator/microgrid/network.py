@@ -1438,8 +1438,9 @@ def shared_power_flow(
     >>> from orchestrator.microgrid import network
     >>> mg = network.build_test_microgrid()
     >>> pf = network.shared_power_flow(mg)
-    >>> w = [d.s_rated_mva for d in mg.dgs]
-    >>> bool(abs(pf.q_dg / pf.q_dg.sum() - w / sum(w)).max() < 1e-9)
+    >>> import numpy as np
+    >>> w = np.array([d.s_rated_mva for d in mg.dgs])
+    >>> bool(np.abs(pf.q_dg / pf.q_dg.sum() - w / w.sum()).max() < 1e-9)
     True
     """
     closed = model.initial_switch_states() if switch_states is None else tuple(switch_states)
