@@ -1,10 +1,22 @@
-"""Our master against libcosim on the same FMUs and step, in one run.
+"""The master's engines against libcosim on the same FMUs and step, in one run.
 
-The 110 s restoration scenario (case 2, no delays, the default step), without the RegD/PV
-signals (an SSP cannot carry them; libcosim gets the switch operations as overrides). Prints
-the wall times of: our master (feedthrough with phasor extrapolation, the default), our
-master in Jacobi ordering without extrapolation (the algorithm libcosim runs), and libcosim
-with ``numWorkerThreads="0"`` (inline) and with its default thread pool, and the ratios.
+The 110 s restoration scenario (case 2, no delays, the default step h = 0.5 ms), without the
+RegD/PV signals (an SSP cannot carry them; libcosim gets the switch operations as overrides).
+Prints the wall times of:
+
+- the compiled engine (the default: feedthrough ordering with phasor extrapolation), and the
+  same in Jacobi ordering without extrapolation (the algorithm libcosim runs);
+- the Python engine (the reference loop);
+- libcosim with ``numWorkerThreads="0"`` (inline) and with its default thread pool;
+
+then the "FMU floor" (the time spent inside the unit FMUs' calls, measured by the core in a
+profiled run of the compiled engine), the core's own overhead per FMU per communication step
+(compiled wall minus floor), the real-time factors, and the issue's targets (compiled <= 0.6 x
+libcosim inline; overhead <= 0.3 us per FMU per step).  When a target is missed it prints
+where the time goes (per kind of FMI call and per unit).
+
+The compiled engine is timed three times (the machine is shared: the spread is printed);
+its figures use the fastest.
 
 Run: ``python benchmarks/bench_master.py [--stop 110]``.
 """
@@ -19,45 +31,49 @@ import time
 from pathlib import Path
 
 from orchestrator.analysis import ffc
-from orchestrator.cosim import interop
+from orchestrator.cosim import core, interop
 from orchestrator.microgrid import builder as microgrid
 from orchestrator.microgrid import scenario
 from orchestrator.studies import export
+
+
+def timed(system, scn, engine: str, profile: bool = False):
+    m = microgrid.make_master(system, scn.with_changes(engine=engine))
+    m.profile = profile
+    t0 = time.perf_counter()
+    r = m.run(scn.stop_time, system.events)
+    wall = time.perf_counter() - t0
+    assert r.ok, r.error
+    return wall, r
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--stop", type=float, default=110.0)
     args = ap.parse_args()
-    scn = scenario.shipped("restoration").with_changes(
+    base = scenario.shipped("restoration")
+    scn = base.with_changes(
         case=2,
         disturbance__regd_scale=0.0,
         disturbance__pv_scale=0.0,
         stop_time=args.stop,
-        operations=tuple(
-            o for o in scenario.shipped("restoration").operations if o.time < args.stop
-        ),
+        operations=tuple(o for o in base.operations if o.time < args.stop),
         decimation=1,
         record=("sup.f_coi",),
     )
-    print(
-        f"restoration scenario, case 2, {args.stop:g} s, h = {scn.step * 1e3:g} ms, "
-        f"{len(scn.operations)} switch operations, no RegD/PV"
-    )
     system = microgrid.build(scn, ffc.sets_for(scn))
-    walls = {}
-    for label, s in (
-        ("ours, feedthrough + extrapolation", scn),
-        (
-            "ours, jacobi, no extrapolation",
-            scn.with_changes(ordering="jacobi", extrapolation="none"),
-        ),
-    ):
-        m = microgrid.make_master(system, s)
-        t0 = time.perf_counter()
-        r = m.run(s.stop_time, system.events)
-        walls[label] = time.perf_counter() - t0
-        assert r.ok, r.error
+    n_fmu = len(system.components)
+    steps = int(round(scn.stop_time / scn.step))
+    print(
+        f"restoration scenario, case 2, {args.stop:g} s, h = {scn.step * 1e3:g} ms "
+        f"({steps} steps), {len(scn.operations)} switch operations, no RegD/PV, {n_fmu} FMUs"
+    )
+    jacobi = scn.with_changes(ordering="jacobi", extrapolation="none")
+    walls: dict[str, float] = {}
+    compiled = [timed(system, scn, "compiled")[0] for _ in range(3)]
+    walls["compiled engine (feedthrough + extrapolation)"] = min(compiled)
+    walls["compiled engine, jacobi, no extrapolation"] = timed(system, jacobi, "compiled")[0]
+    walls["python engine (feedthrough + extrapolation)"] = timed(system, scn, "python")[0]
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "ssp"
         export.export_ssp(scn.with_changes(ordering="jacobi"), out, system=system)
@@ -70,14 +86,62 @@ def main() -> int:
             text = inline if threads else re.sub(r'\s*numWorkerThreads="0"', "", inline)
             ssd.write_text(text)
             t0 = time.perf_counter()
-            interop.run_libcosim(out, scn.stop_time, scn.step, system.events)
+            # sampled at the end only: libcosim steps in C++ between the events
+            interop.run_libcosim(
+                out, scn.stop_time, scn.step, system.events, sample_every=scn.stop_time
+            )
             walls[label] = time.perf_counter() - t0
-    base = walls["libcosim, numWorkerThreads=0"]
-    steps = int(round(scn.stop_time / scn.step))
+    # the floor: three profiled runs, the one that ran fastest
+    profiled = min(
+        (timed(system, scn, "compiled", profile=True) for _ in range(3)), key=lambda x: x[0]
+    )
+    prof_wall, prof = profiled
+    p = prof.profile
+    floor = p["floor_s"]
+    setup_calls = sum(d["set-up"][0] for d in p["units"].values())
+    floor_loop = floor - setup_calls
+    base_wall = walls["libcosim, numWorkerThreads=0"]
+    print(f"  compiled engine, 3 runs: {', '.join(f'{w:.2f} s' for w in compiled)}")
+    print(f"  {'run':<46} {'wall':>8} {'steps/s':>9} {'x libcosim inline':>18} {'x real time':>12}")
     for label, w in walls.items():
         print(
-            f"  {label:<36} {w:7.2f} s  {steps / w:9.0f} steps/s  {w / base:5.2f} x libcosim inline"
+            f"  {label:<46} {w:7.2f}s {steps / w:9.0f} {w / base_wall:18.2f} "
+            f"{scn.stop_time / w:12.1f}"
         )
+    wall = walls["compiled engine (feedthrough + extrapolation)"]
+    print(
+        f"  profiled compiled run: {prof_wall:.2f} s, of it set-up {p['setup_wall_s']:.2f} s "
+        f"(description, loading, initialization) and steps {p['loop_wall_s']:.2f} s"
+    )
+    print(
+        f"  FMU floor ({p['calls']} FMU calls): {floor:.2f} s = {floor / steps * 1e6:.2f} us per "
+        f"step (timed {p['raw_s']:.2f} s less the clock's {p['timer_s'] * 1e9:.0f} ns per call)"
+    )
+    overhead = (p["loop_wall_s"] - floor_loop) / (steps * n_fmu) * 1e6
+    print(
+        f"  core overhead in the steps: {p['loop_wall_s']:.2f} s - floor {floor_loop:.2f} s = "
+        f"{overhead:.3f} us per FMU per step (the clock reads of the profile included)"
+    )
+    ratio = wall / base_wall
+    ok_ratio, ok_overhead = ratio <= 0.6, overhead <= 0.3
+    print(
+        f"  targets: compiled <= 0.6 x libcosim inline: {ratio:.2f} "
+        f"({'met' if ok_ratio else 'NOT met'}); overhead <= 0.3 us per FMU per step: "
+        f"{overhead:.3f} ({'met' if ok_overhead else 'NOT met'})"
+    )
+    # where the time goes (the issue asks for it when a target is missed; always useful)
+    print("  where the time goes (profiled run, us per step):")
+    kinds = {k: 0.0 for k in core.PROFILE_KINDS}
+    for d in p["units"].values():
+        for k, (sec, _) in d.items():
+            kinds[k] += sec
+    print("    by call: " + ", ".join(f"{k} {v / steps * 1e6:.2f}" for k, v in kinds.items()))
+    per_unit = {u: sum(s for s, _ in d.values()) for u, d in p["units"].items()}
+    print(
+        "    by unit: "
+        + ", ".join(f"{u} {s / steps * 1e6:.2f}" for u, s in sorted(per_unit.items()))
+    )
+    print(f"    outside the FMUs: {(p['loop_wall_s'] - floor_loop) / steps * 1e6:.2f}")
     return 0
 
 

@@ -2242,6 +2242,17 @@ MGC_API double mgc_profile(const mgc_system *s, int u, int kind, long *calls) {
     return sec;
 }
 
+/* the time one empty timed region measures (what profiling adds to each call's time) */
+MGC_API double mgc_timer_cost(void) {
+    double acc = 0, t;
+    int i;
+    for (i = 0; i < 100000; i++) {
+        t = now_s();
+        acc += now_s() - t;
+    }
+    return acc / 100000;
+}
+
 MGC_API int mgc_units(const mgc_system *s) { return s ? s->nunits : 0; }
 MGC_API const char *mgc_unit_name(const mgc_system *s, int u) {
     return (s && u >= 0 && u < s->nunits) ? s->units[u].name : "";

@@ -74,6 +74,8 @@ MGC_API int mgc_error_info(const mgc_system *s, const char **unit, const char **
 /* Profile: seconds and calls spent inside unit u's FMI calls of one kind (0 get, 1 set,
  * 2 input derivatives, 3 doStep, 4 events and start values, 5 set-up); u = -1 sums all. */
 MGC_API double mgc_profile(const mgc_system *s, int u, int kind, long *calls);
+/* seconds one empty timed region measures: what profiling adds to each call's time */
+MGC_API double mgc_timer_cost(void);
 MGC_API int mgc_units(const mgc_system *s);
 MGC_API const char *mgc_unit_name(const mgc_system *s, int u);
 

@@ -155,6 +155,7 @@ def _lib() -> ctypes.CDLL:
             ],
         ),
         "mgc_profile": (dbl, [p, c_int, c_int, ctypes.POINTER(c_long)]),
+        "mgc_timer_cost": (dbl, []),
         "mgc_units": (c_int, [p]),
         "mgc_unit_name": (ctypes.c_char_p, [p, c_int]),
     }
@@ -538,8 +539,12 @@ class CoreSystem:
         )
 
     def profile(self) -> dict:
-        """Seconds and calls inside the unit FMUs' calls: ``{"floor_s", "calls",
-        "units": {name: {kind: (seconds, calls)}}}``."""
+        """Seconds and calls inside the unit FMUs' calls: ``{"floor_s", "raw_s", "timer_s",
+        "calls", "units": {name: {kind: (seconds, calls)}}}``.
+
+        ``raw_s`` sums the timed calls; each timed call also holds the clock's own cost,
+        ``timer_s`` (measured on empty regions), so ``floor_s = raw_s - calls * timer_s``.
+        The per-unit figures are raw."""
         n = ctypes.c_long()
         units = {}
         for u in range(self._lib.mgc_units(self._h)):
@@ -549,8 +554,15 @@ class CoreSystem:
                 sec = self._lib.mgc_profile(self._h, u, k, ctypes.byref(n))
                 kinds[kind] = (sec, n.value)
             units[name] = kinds
-        floor = self._lib.mgc_profile(self._h, -1, -1, ctypes.byref(n))
-        return {"floor_s": floor, "calls": n.value, "units": units}
+        raw = self._lib.mgc_profile(self._h, -1, -1, ctypes.byref(n))
+        timer = self._lib.mgc_timer_cost()
+        return {
+            "floor_s": raw - n.value * timer,
+            "raw_s": raw,
+            "timer_s": timer,
+            "calls": n.value,
+            "units": units,
+        }
 
 
 # ------------------------------------------------------------- the engine
@@ -646,6 +658,7 @@ def run_compiled(
         core.set_profile(profile)
         bar = None
         rc = core.start()
+        t_loop = _time.perf_counter()
         if rc == _OK and progress:
             from tqdm import tqdm
 
@@ -659,10 +672,15 @@ def run_compiled(
         finally:
             if bar is not None:
                 bar.close()
+        t_end = _time.perf_counter()
         error = core.error() if rc == _FMU_ERROR else None
         times, values = core.rows()
         steps = core.steps
         prof = core.profile() if profile else None
+        if prof is not None:
+            # the wall time of the set-up (description to the first row) and of the steps
+            prof["setup_wall_s"] = t_loop - wall
+            prof["loop_wall_s"] = t_end - t_loop
     finally:
         core.free()
     data = pd.DataFrame(values, index=pd.Index(times, name="time"), columns=cols)
