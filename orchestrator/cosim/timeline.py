@@ -1,11 +1,12 @@
 """Set-up timestamps for benchmarks: a cheap hook that costs nothing unless it is switched on.
 
 With the environment variable ``MGCOSIM_TIMELINE`` set to a file path, every :func:`mark`
-appends one line ``<unix time> <pid> <process CPU time> <event>`` to that file (worker processes inherit the
-variable, so a sweep's workers write to the same file; each line is one ``write`` of an
-``O_APPEND`` file, so lines of concurrent processes do not mix).  Without it, :func:`mark`
-is one dictionary lookup.  ``benchmarks/bench_setup.py`` reads the file to split a run's
-set-up (from the command to the first co-simulation step) into its parts.
+appends one line ``<unix time> <pid> <process CPU time> <event>`` to that file (worker
+processes inherit the variable, so a sweep's workers write to the same file; each line is
+one ``write`` of an ``O_APPEND`` file, so lines of concurrent processes do not mix).
+Without it, :func:`mark` is one dictionary lookup.  ``benchmarks/bench_setup.py`` reads the
+file to split a run's set-up (from the command to the first co-simulation step) into its
+parts.
 
 Examples
 --------
