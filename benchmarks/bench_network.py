@@ -22,6 +22,14 @@ Python-side cost is the same in every row):
   instance step by step: set the currents, apply the switch event, doStep, read every
   output).  Median, mean and 90th percentile of the per-step cost, minus the call overhead.
 
+* "scaling" (``--scaling``): Network FMUs built for larger feeders (``--dim N_NODE=...``),
+  made of copies of the test microgrid joined in a binary tree (each copy's loads divided by
+  the number of copies; in the copies the tie segments conduct, so each adds four loops; the
+  switches, DGs, areas and PV sites are the first copy's); the DG currents follow a smooth
+  trajectory (the start currents turning at 0.3 Hz off f0 with a 1 % ripple) and each step
+  sets them and reads every output.  Per size: instantiation (reading the file and planning
+  the sparse factorization), the solve per step and per node, a topology change.
+
 Every fmi2 call's status is checked: a status other than fmi2OK stops the benchmark with the
 call, the time and the message the FMU logged.
 """
@@ -30,9 +38,14 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import shutil
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
+import zipfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -41,9 +54,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
 from fmi_driver import OK, Driver  # noqa: E402
+from fmpy import platform as FMI_PLATFORM  # noqa: E402
 
 from orchestrator.cosim import fmus  # noqa: E402
 from orchestrator.microgrid import builder, scenario  # noqa: E402
+from orchestrator.microgrid import network as nw  # noqa: E402
 from orchestrator.microgrid.scenario import DEFAULT_STEP, Operation  # noqa: E402
 
 T_OP, STOP = 0.5, 1.5
@@ -136,6 +151,13 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=2000, help="repetitions per figure")
     ap.add_argument("--no-replay", dest="replay", action="store_false", help="skip the replay")
+    ap.add_argument(
+        "--scaling",
+        type=int,
+        nargs="*",
+        default=None,
+        help="also time feeders of these many copies of the test microgrid (e.g. 1 10 40 143)",
+    )
     args = ap.parse_args(argv)
     h = DEFAULT_STEP
 
@@ -230,6 +252,8 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.replay:
         replay(args, path, h)
+    if args.scaling:
+        scaling(args.scaling, min(args.n, 1000))
     return 0
 
 
@@ -300,6 +324,183 @@ def replay(args, path, h: float) -> None:
         f"  linear solves per step: median {np.median(n_iter):g}, mean {np.mean(n_iter):.2f}, "
         f"max {np.max(n_iter)}; factorizations in the run: {int(np.sum(n_fac))}"
     )
+
+
+def copies_feeder(k: int) -> nw.NetworkModel:
+    """k copies of the test microgrid joined in a binary tree (see the module docstring).
+
+    Parameters
+    ----------
+    k : int
+        Number of copies (k = 1: the test microgrid itself).
+
+    Returns
+    -------
+    orchestrator.microgrid.network.NetworkModel
+    """
+    mg = nw.build_test_microgrid()
+    if k == 1:
+        return mg
+    switched = {sw.branch for sw in mg.switches}
+    nodes, branches = list(mg.nodes), list(mg.branches)
+    root = mg.dgs[0].node  # every copy hangs from the node of its parent copy's first DG
+    link = next(b for b in mg.branches if b.in_service and b.name not in switched)
+    nodes = [replace(n, p0=n.p0 / k, q0=n.q0 / k) for n in mg.nodes]
+    for c in range(1, k):
+        nodes += [replace(n, id=f"{n.id}.{c}", p0=n.p0 / k, q0=n.q0 / k) for n in mg.nodes]
+        for b in mg.branches:
+            branches.append(
+                replace(
+                    b,
+                    name=f"{b.name}.{c}",
+                    from_node=f"{b.from_node}.{c}",
+                    to_node=f"{b.to_node}.{c}",
+                )
+            )
+        parent = "" if (c - 1) // 2 == 0 else f".{(c - 1) // 2}"
+        branches.append(
+            nw.Branch(f"J{c}", f"{root}{parent}", f"{root}.{c}", link.r, link.x, link.b)
+        )
+    return replace(mg, name=f"copies{k}", nodes=nodes, branches=branches)
+
+
+def build_network_fmu(model: nw.NetworkModel, folder: Path) -> Path:
+    """A Network FMU for ``model``'s sizes, built from the source tree with gcc.
+
+    Parameters
+    ----------
+    model : orchestrator.microgrid.network.NetworkModel
+    folder : Path
+        Work folder (created).
+
+    Returns
+    -------
+    Path
+        The .fmu file.
+    """
+    src = ROOT / "fmus"
+    gen, stage = folder / "gen", folder / "stage"
+    dims = {"N_NODE": len(model.nodes)}
+    cmd = [sys.executable, str(src / "codegen.py"), str(src / "Network" / "model.toml"), str(gen)]
+    cmd += [a for k, v in dims.items() for a in ("--dim", f"{k}={v}")]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    so = stage / "binaries" / FMI_PLATFORM / "Network.so"
+    so.parent.mkdir(parents=True, exist_ok=True)
+    sources = [src / "common" / "runtime.c", *sorted((src / "Network").glob("*.c"))]
+    inc = [gen, src / "Network", src / "common", src / "common" / "fmi2"]
+    subprocess.run(
+        ["gcc", "-shared", "-fPIC", "-O3", "-DNDEBUG", "-fvisibility=hidden"]
+        + [a for p in inc for a in ("-I", str(p))]
+        + [str(x) for x in sources]
+        + ["-o", str(so), "-lm"],
+        check=True,
+        capture_output=True,
+    )
+    shutil.copy(gen / "modelDescription.xml", stage / "modelDescription.xml")
+    nw.write_resource(model, stage / "resources" / "network.txt")
+    fmu = folder / "Network.fmu"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
+        for q in sorted(stage.rglob("*")):
+            if q.is_file():
+                zf.write(q, q.relative_to(stage).as_posix())
+    return fmu
+
+
+def time_feeder(model: nw.NetworkModel, fmu: Path, n: int) -> dict:
+    """Instantiate one feeder's Network FMU and time its solve (see the module docstring).
+
+    Parameters
+    ----------
+    model : orchestrator.microgrid.network.NetworkModel
+    fmu : Path
+        Its Network FMU (:func:`build_network_fmu`).
+    n : int
+        Steps of the smooth trajectory.
+
+    Returns
+    -------
+    dict
+        ``instantiate`` (s), ``solve``, ``topology``, ``overhead`` (us), ``iters`` (median
+        linear solves per step), ``n_lu`` (blocks of the LU factors).
+    """
+    t0 = time.perf_counter()
+    d = Driver(fmu)
+    t_inst = time.perf_counter() - t0
+    if not d.ok:
+        raise FmiError(f"fmi2Instantiate failed: {d.messages}")
+    check(d, d.init({}), "initialization")
+    raw, c = d.raw, d.c
+    n_dg = len(model.dgs)
+    names = [f"I_{p}[{j + 1}]" for p in ("re", "im") for j in range(n_dg)]
+    in_vr = (ctypes.c_uint * len(names))(*[d.vr[x] for x in names])
+    outs = [v.name for v in d.md.modelVariables if v.causality == "output" and v.type == "Real"]
+    out_vr = (ctypes.c_uint * len(outs))(*[d.vr[x] for x in outs])
+    out = (ctypes.c_double * len(outs))()
+    i0 = np.array([float(d.var[f"I_re[{j + 1}]"].start) for j in range(n_dg)])
+    i0 = i0 + 1j * np.array([float(d.var[f"I_im[{j + 1}]"].start) for j in range(n_dg)])
+    h = DEFAULT_STEP
+    bufs = []
+    for j in range(n):
+        t = j * h
+        i = i0 * np.exp(2j * np.pi * 0.3 * t) * (1 + 0.01 * np.sin(2 * np.pi * 2.0 * t))
+        bufs.append((ctypes.c_double * len(names))(*np.concatenate([i.real, i.imag])))
+    set_real, get_real, get_int = raw["fmi2SetReal"], raw["fmi2GetReal"], raw["fmi2GetInteger"]
+    it_vr = (ctypes.c_uint * 2)(d.vr["n_iter"], d.vr["n_lu"])
+    it = (ctypes.c_int * 2)()
+    cost, iters = [], []
+    for j in range(n):
+        t0 = time.perf_counter_ns()
+        check(d, set_real(c, in_vr, len(names), bufs[j]), "fmi2SetReal")
+        check(d, get_real(c, out_vr, len(outs), out), "fmi2GetReal")
+        cost.append(time.perf_counter_ns() - t0)
+        check(d, get_int(c, it_vr, 2, it), "fmi2GetInteger")
+        iters.append(it[0])
+    n_lu = it[1]
+    last = bufs[-1]
+
+    def same(_):
+        check(d, set_real(c, in_vr, len(names), last), "fmi2SetReal")
+        check(d, get_real(c, out_vr, len(outs), out), "fmi2GetReal")
+
+    overhead = _median_us(same, n)
+    sw_vr = (ctypes.c_uint * 1)(d.vr["sw[8]"])
+    sw_val = [(ctypes.c_int * 1)(0), (ctypes.c_int * 1)(1)]
+
+    def toggle(j):
+        check(d, raw["fmi2SetBoolean"](c, sw_vr, 1, sw_val[j % 2]), "fmi2SetBoolean")
+        check(d, get_real(c, out_vr, len(outs), out), "fmi2GetReal")
+
+    topo = _median_us(toggle, max(20, n // 10)) - overhead
+    check(d, raw["fmi2Terminate"](c), "fmi2Terminate")
+    d.free()
+    return {
+        "instantiate": t_inst,
+        "solve": statistics.median(cost) / 1e3 - overhead,
+        "topology": topo,
+        "overhead": overhead,
+        "iters": statistics.median(iters),
+        "n_lu": n_lu,
+    }
+
+
+def scaling(copies: list[int], n: int) -> None:
+    """Time the solve on feeders of several sizes and print the table."""
+    print(f"scaling: feeders of k copies of the test microgrid, {n} steps each")
+    print(
+        f"  {'k':>4} {'nodes':>6} {'branches':>8} {'LU blocks':>9} {'instantiate':>12} "
+        f"{'solve/step':>11} {'per node':>9} {'new topology':>13} {'lin. solves':>11} "
+        f"{'overhead':>9}"
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in copies:
+            model = copies_feeder(k)
+            r = time_feeder(model, build_network_fmu(model, Path(tmp) / f"k{k}"), n)
+            nn, nb = len(model.nodes), len(model.branches)
+            print(
+                f"  {k:>4} {nn:>6} {nb:>8} {r['n_lu']:>9} {r['instantiate'] * 1e3:9.1f} ms "
+                f"{r['solve']:8.2f} us {r['solve'] / nn * 1e3:6.1f} ns {r['topology']:10.1f} us "
+                f"{r['iters']:>11g} {r['overhead']:6.2f} us"
+            )
 
 
 if __name__ == "__main__":

@@ -32,6 +32,7 @@
  * a new one, and a fresh Newton step that does not reduce it is shortened (backtracking).
  * Warm start: the last solution.
  */
+#include <float.h>
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -77,6 +78,8 @@ typedef struct {
     double *inj;                  /* per node: sum of the DG Norton currents (2 per node) */
     double gn_y[DIM_N_DG], bn_y[DIM_N_DG];
     double y_scale; /* largest |g|, |b| of Y's entries */
+    double *ysum;   /* per node: sum of |Y_ij| over its row (the size of its current sum) */
+    double floor_scale; /* rounding level of a nodal mismatch per unit of ysum (this solve) */
     int y_topo;     /* Y was built for the present topology (closed[]) */
     int y_valid, j_valid;
     /* caches of the last solve (valid flags are cleared when what they depend on changes):
@@ -341,7 +344,7 @@ fmi2Status model_instantiate(ModelInstance *comp) {
     net->live = (int *)model_calloc(comp, (size_t)n * 3, sizeof(int));
     net->adj_start = (int *)model_calloc(comp, (size_t)n + 1, sizeof(int));
     net->adj = (int *)model_calloc(comp, (size_t)nb * 2, sizeof(int));
-    net->ap2 = (double *)model_calloc(comp, (size_t)n * 9, sizeof(double));
+    net->ap2 = (double *)model_calloc(comp, (size_t)n * 10, sizeof(double));
     net->y_start = (int *)model_calloc(comp, 2 * (size_t)n + 1, sizeof(int));
     net->br_pos = (int *)model_calloc(comp, 4 * (size_t)nb + 1, sizeof(int));
     net->perm = (int *)model_calloc(comp, 2 * (size_t)n, sizeof(int));
@@ -374,6 +377,7 @@ fmi2Status model_instantiate(ModelInstance *comp) {
     net->ppv = net->ap2 + 6 * n;
     net->gp_lo = net->ap2 + 7 * n;
     net->gq_lo = net->ap2 + 8 * n;
+    net->ysum = net->ap2 + 9 * n;
     net->y_diag = net->y_start + n + 1;
     net->pos = net->perm + n;
     net->l_diag = net->l_start + n + 1;
@@ -522,6 +526,12 @@ static int build_y(ModelInstance *comp) {
         net->bn_y[k] = RA(B_N, k);
     }
     net->y_topo = 1;
+    for (k = 0; k < net->n; k++) {
+        int e;
+        net->ysum[k] = 0.0;
+        for (e = net->y_start[k]; e < net->y_start[k + 1]; e++)
+            net->ysum[k] += hypot(net->y_val[2 * e], net->y_val[2 * e + 1]);
+    }
     net->y_scale = 0.0;
     for (k = 0; k < 2 * net->y_start[net->n]; k++)
         if (fabs(net->y_val[k]) > net->y_scale) net->y_scale = fabs(net->y_val[k]);
@@ -547,13 +557,15 @@ static void load_adm(const Net *net, int i, double m2, double vlo, double *gp, d
     }
 }
 
-/* Mismatch F(x) at energized nodes (F = x at de-energized ones); returns ||F||_2^2 and the
- * largest |F| component in *fmax (NaN if F has one).  The DG currents are in net->inj. */
+/* Mismatch F(x) at energized nodes (F = x at de-energized ones); returns ||F||_2^2, and in
+ * *fmax the largest excess of a node's |F| component over the rounding level of its current
+ * sum (floor_scale * ysum: a sum of terms of size ysum |V| is not exact to better than that),
+ * 0 if none exceeds it, NaN if F has one.  The DG currents are in net->inj. */
 static double residual(ModelInstance *comp, const double *x, double *F, double *fmax) {
     Net *net = NET;
     const int *ys = net->y_start, *yc = net->y_col, *live = net->live, *has = net->has_load;
-    const double *yv = net->y_val, *inj = net->inj;
-    const double vlo = R(V_lo), vlo2 = vlo * vlo;
+    const double *yv = net->y_val, *inj = net->inj, *ysum = net->ysum;
+    const double vlo = R(V_lo), vlo2 = vlo * vlo, fs = net->floor_scale;
     double s2 = 0.0, big = 0.0;
     int i, e;
     for (i = 0; i < net->n; i++) {
@@ -588,25 +600,33 @@ static double residual(ModelInstance *comp, const double *x, double *F, double *
         F[2 * i] = fr;
         F[2 * i + 1] = fi;
         s2 += fr * fr + fi * fi;
-        a = fabs(fr) > fabs(fi) ? fabs(fr) : fabs(fi);
+        a = (fabs(fr) > fabs(fi) ? fabs(fr) : fabs(fi)) - fs * ysum[i];
         big = a > big ? a : big;
     }
     *fmax = s2 == s2 ? big : s2;
     return s2;
 }
 
-/* Squared norm and largest component (NaN if F has one) of a known mismatch F. */
-static double norms(const Net *net, const double *F, double *fmax) {
+/* Squared norm and largest excess over the rounding level (as residual) of a known
+ * mismatch F; with floor = 0, the largest component (NaN if F has one). */
+static double norms(const Net *net, const double *F, double floor, double *fmax) {
     double s2 = 0.0, big = 0.0;
     int i;
     for (i = 0; i < net->n; i++) {
         const double fr = F[2 * i], fi = F[2 * i + 1];
-        const double a = fabs(fr) > fabs(fi) ? fabs(fr) : fabs(fi);
+        const double a = (fabs(fr) > fabs(fi) ? fabs(fr) : fabs(fi)) - floor * net->ysum[i];
         s2 += fr * fr + fi * fi;
         big = a > big ? a : big;
     }
     *fmax = s2 == s2 ? big : s2;
     return s2;
+}
+
+/* The largest mismatch component (NaN if there is one). */
+static double raw_max(const Net *net, const double *F) {
+    double fm;
+    norms(net, F, 0.0, &fm);
+    return fm;
 }
 
 /* The node of the largest (or a non-finite) mismatch component, for messages. */
@@ -1007,7 +1027,7 @@ static int warm_start(ModelInstance *comp, double *s2_out, double *fm_out) {
         net->F[i2] -= RA(I_re, k) - net->i_last[2 * k];
         net->F[i2 + 1] -= RA(I_im, k) - net->i_last[2 * k + 1];
     }
-    s2 = norms(net, net->F, &fm);
+    s2 = norms(net, net->F, net->floor_scale, &fm);
     *s2_out = s2;
     *fm_out = fm;
     if (fm <= R(tol) || DATA.have_prev < 1) return 1;
@@ -1050,6 +1070,15 @@ static fmi2Status solve(ModelInstance *comp) {
     double fmax = 0.0;
 
     prepare(comp);
+    {
+        /* 8 eps of the voltage scale (at least 1 pu: the last solution's largest |V|) */
+        double vmax = 1.0;
+        for (i = 0; i < net->n; i++) {
+            const double m = hypot(DATA.v_re[i], DATA.v_im[i]);
+            if (m > vmax && isfinite(m)) vmax = m;
+        }
+        net->floor_scale = 8.0 * DBL_EPSILON * vmax;
+    }
     for (attempt = 0; attempt < 3 && st != 0; attempt++) {
         int have_f = 0;
         double s2 = 0.0;
@@ -1076,7 +1105,8 @@ static fmi2Status solve(ModelInstance *comp) {
         log_error(comp,
                   "Network: the network solve did not converge from any start point in %d "
                   "linear solves each (largest current mismatch %g pu at node %s; tol = %g)",
-                  I(max_iter), fmax, d->node[worst_node(net, net->F)].id, R(tol));
+                  I(max_iter), raw_max(net, net->F), d->node[worst_node(net, net->F)].id,
+                  R(tol));
         return fmi2Error;
     }
     /* the last two solutions (for the extrapolated start) while the switches hold */
@@ -1105,9 +1135,10 @@ static fmi2Status solve(ModelInstance *comp) {
     }
     net->f_valid = 1;
     I(n_energized) = net->n_live;
+    I(n_lu) = net->nl;
     I(n_iter) = iter;
     I(n_factor) = nfac;
-    R(mismatch) = fmax;
+    R(mismatch) = raw_max(net, net->F);
     return fmi2OK;
 }
 

@@ -20,6 +20,15 @@ typedef struct {
     size_t n;
 } Tok;
 
+/* Names of one record kind, found in O(1): open addressing, slot = record index + 1 (0 empty);
+ * the names themselves are the records' (first member, fixed stride). */
+typedef struct {
+    int *slot;
+    unsigned mask;
+    const char *names; /* the first record's name */
+    size_t stride;     /* bytes from one record's name to the next */
+} NameIndex;
+
 typedef struct {
     const char *buf;
     size_t len, pos; /* next unread byte */
@@ -30,6 +39,7 @@ typedef struct {
     int ntok;
     char *err;
     size_t errlen;
+    NameIndex nodes, branches;
 } Reader;
 
 static int fail(Reader *rd, int line, const char *field, const char *fmt, ...)
@@ -62,6 +72,41 @@ static const char *quote(const Tok *t, char *out, size_t size) {
 
 static int tok_is(const Tok *t, const char *s) {
     return t->n == strlen(s) && memcmp(t->p, s, t->n) == 0;
+}
+
+static unsigned name_hash(const char *s) {
+    unsigned h = 2166136261u; /* FNV-1a */
+    while (*s) h = (h ^ (unsigned char)*s++) * 16777619u;
+    return h;
+}
+
+/* An empty index for up to count names of records at names (stride bytes apart). */
+static int ix_init(NameIndex *ix, int count, const char *names, size_t stride) {
+    unsigned cap = 16;
+    while (cap < 2u * (unsigned)count) cap *= 2;
+    ix->slot = (int *)calloc(cap, sizeof *ix->slot);
+    ix->mask = cap - 1;
+    ix->names = names;
+    ix->stride = stride;
+    return ix->slot ? 0 : -1;
+}
+
+/* The index of the record named s, or -1. */
+static int ix_find(const NameIndex *ix, const char *s) {
+    unsigned h = name_hash(s) & ix->mask;
+    while (ix->slot[h]) {
+        const int i = ix->slot[h] - 1;
+        if (strcmp(ix->names + (size_t)i * ix->stride, s) == 0) return i;
+        h = (h + 1) & ix->mask;
+    }
+    return -1;
+}
+
+/* Enter record i (its name is in place); the name must not be in the index yet. */
+static void ix_add(NameIndex *ix, int i) {
+    unsigned h = name_hash(ix->names + (size_t)i * ix->stride) & ix->mask;
+    while (ix->slot[h]) h = (h + 1) & ix->mask;
+    ix->slot[h] = i + 1;
 }
 
 /* Read the next line that holds a record; 0 at the end of the buffer, -1 on error. */
@@ -262,17 +307,11 @@ static int get_choice(Reader *rd, const char *field, const Tok *t, const char *c
     return -1;
 }
 
-static int find_node(const NetData *net, int n, const char *id) {
-    int k;
-    for (k = 0; k < n; k++)
-        if (strcmp(net->node[k].id, id) == 0) return k;
-    return -1;
-}
-
 static int node_ref(Reader *rd, const NetData *net, const char *field, const Tok *t, int *out) {
     char id[NET_NAME_LEN];
+    (void)net;
     if (get_name(rd, field, t, id)) return -1;
-    *out = find_node(net, net->n_node, id);
+    *out = ix_find(&rd->nodes, id);
     if (*out < 0) return fail(rd, rd->lineno, field, "unknown node id %s", id);
     return 0;
 }
@@ -358,7 +397,9 @@ static int parse_body(Reader *rd, const NetExpect *expect, NetData *net) {
     net->dg = (NetDg *)calloc((size_t)net->n_dg + 1, sizeof *net->dg);
     net->area = (NetArea *)calloc((size_t)net->n_area + 1, sizeof *net->area);
     net->pv = (NetPv *)calloc((size_t)net->n_pv + 1, sizeof *net->pv);
-    if (!net->node || !net->branch || !net->sw || !net->dg || !net->area || !net->pv)
+    if (!net->node || !net->branch || !net->sw || !net->dg || !net->area || !net->pv ||
+        ix_init(&rd->nodes, net->n_node, net->node[0].id, sizeof *net->node) ||
+        ix_init(&rd->branches, net->n_branch, net->branch[0].name, sizeof *net->branch))
         return fail(rd, net->counts_line, "counts", "out of memory");
 
     /* nodes: read them all first, so that n_node is the number defined so far */
@@ -369,8 +410,9 @@ static int parse_body(Reader *rd, const NetExpect *expect, NetData *net) {
             NetNode *nd = &net->node[k];
             if (expect_record(rd, "node") || require_fields(rd, "node", F_NODE)) return -1;
             if (get_name(rd, "node.id", &rd->tok[1], nd->id)) return -1;
-            if (find_node(net, k, nd->id) >= 0)
+            if (ix_find(&rd->nodes, nd->id) >= 0)
                 return fail(rd, rd->lineno, "node.id", "node %s is defined twice", nd->id);
+            ix_add(&rd->nodes, k);
             for (j = 0; j < 8; j++) {
                 snprintf(f, sizeof f, "node.%s", F_NODE[j + 1]);
                 if (get_number(rd, f, &rd->tok[j + 2], 0, &v[j])) return -1;
@@ -395,9 +437,9 @@ static int parse_body(Reader *rd, const NetExpect *expect, NetData *net) {
         NetBranch *b = &net->branch[k];
         if (expect_record(rd, "branch") || require_fields(rd, "branch", F_BRANCH)) return -1;
         if (get_name(rd, "branch.name", &rd->tok[1], b->name)) return -1;
-        for (j = 0; j < k; j++)
-            if (strcmp(net->branch[j].name, b->name) == 0)
-                return fail(rd, rd->lineno, "branch.name", "branch %s is defined twice", b->name);
+        if (ix_find(&rd->branches, b->name) >= 0)
+            return fail(rd, rd->lineno, "branch.name", "branch %s is defined twice", b->name);
+        ix_add(&rd->branches, k);
         if (node_ref(rd, net, "branch.from", &rd->tok[2], &b->from) ||
             node_ref(rd, net, "branch.to", &rd->tok[3], &b->to))
             return -1;
@@ -424,9 +466,7 @@ static int parse_body(Reader *rd, const NetExpect *expect, NetData *net) {
             if (strcmp(net->sw[j].name, s->name) == 0)
                 return fail(rd, rd->lineno, "switch.name", "switch %s is defined twice", s->name);
         if (get_name(rd, "switch.branch", &rd->tok[2], br)) return -1;
-        s->branch = -1;
-        for (j = 0; j < net->n_branch; j++)
-            if (strcmp(net->branch[j].name, br) == 0) s->branch = j;
+        s->branch = ix_find(&rd->branches, br);
         if (s->branch < 0) return fail(rd, rd->lineno, "switch.branch", "unknown branch %s", br);
         if (net->branch[s->branch].sw >= 0)
             return fail(rd, rd->lineno, "switch.branch", "branch %s already carries a switch", br);
@@ -539,6 +579,8 @@ int net_parse(const char *buf, size_t len, const NetExpect *expect, NetData *net
     }
     st = parse_body(&rd, expect, net);
     free(rd.tok);
+    free(rd.nodes.slot);
+    free(rd.branches.slot);
     if (st) net_release(net);
     return st;
 }
