@@ -1,33 +1,41 @@
-"""Step-size convergence of the master: single-event study, both orderings, against h = 0.1 ms.
+"""Step-size convergence of the master and the DG sub-step: single-event study, both orderings.
 
 Usage::
 
     MGCOSIM_FMU_DIR=<dir with the FMUs> PYTHONPATH=. python benchmarks/bench_convergence.py \
-        [--stop 25] [--cases 2 1] [--steps 0.5 1 2 5 10] [--ref-step 0.1] [--no-ref-check]
-        [--grid 10] [--tol 1] [--out DIR]
+        [--stop 25] [--cases 2 1] [--steps 0.5 1 2 5 10] [--ref-step 0.1] [--ref-engine python]
+        [--substeps 0.1 0.25 0.5 1] [--substep-steps 0.5 1] [--grid 10] [--tol 1] [--out DIR]
 
 For each case, the single-event scenario (``scenarios/single_event.toml``: TSW4 closes at
 5 s, SSW1 opens at 15 s) runs with the orderings ``"feedthrough"`` and ``"jacobi"`` at every
 communication step h.  The COI frequency ``sup.f_coi`` (pu, times 60 Hz) is recorded on a
-common 10 ms grid (decimation = 10 ms / h, so every h samples the same instants).  The
-reference is the feedthrough ordering at ``--ref-step`` (0.1 ms); the Jacobi ordering at the
-reference step is compared against it too.  For every run the table gives the largest and the
-rms frequency error over the whole run, the time of the largest error, the frequency nadir,
-the master's wall time (``Result.wall_time``: instantiation to the last step, without building
-the scenario) and communication steps per second.  The recommended default h is the largest
-step above the reference's whose maximum error is below ``--tol`` (1 mHz) for both orderings
-(and, separately, per ordering).
+common 10 ms grid (decimation = 10 ms / h, so every h samples the same instants).
 
-Unless ``--no-ref-check``, a feedthrough run at h_ref / 2 estimates the reference's own error
-(the master's coupling error is first order in h, so ``f(h_ref) - f(h_ref / 2)`` is about the
-error of ``f(h_ref / 2)`` and half that of ``f(h_ref)``), and every run is also compared with
-the first-order Richardson extrapolation ``2 f(h_ref / 2) - f(h_ref)`` (column "max vs
-extrap."); from the smallest step of each ordering, ``error ~ C h`` gives the step that the
-criterion needs.
+References, independent of the ordering under test: each ordering runs at ``--ref-step``
+(0.1 ms) and at half of it with ``--ref-engine`` (the Python engine, the reference loop of
+the master); the master's coupling error is first order in h, so the Richardson
+extrapolation ``2 f(h_ref / 2) - f(h_ref)`` of each ordering estimates the exact (h -> 0)
+solution.  The two orderings reach it from very different errors (Jacobi's one-step lag is
+about 100 times larger), so the agreement of their two extrapolations measures the
+references' own error; it is printed per case.  Every run of an ordering is compared with
+the reference of the **other** ordering (column "max |f - f_ref|"), and also with its own
+(column "max vs own ref.").
 
-Case 1 needs the FFC design (``orchestrator.analysis.ffc``); when that module does not exist
-yet, or case 1 fails to build or run, the output says so and the study goes on with the
-other cases.
+The DG sub-step (``h_int`` of the SynchronousGenerator and InverterGenerator FMUs: their
+RK4 step inside a doStep) is studied at the steps ``--substep-steps``: feedthrough runs with
+every ``--substeps`` value not above the step (the FMUs' default sub-step is in the other
+rows, column "h_int").  The references do not depend on it (at h_ref the sub-step is h_ref).
+
+For every run the table gives the largest and the rms frequency error over the whole run, the
+time of the largest error, the frequency nadir, the master's wall time (``Result.wall_time``:
+instantiation to the last step, without building the scenario) and communication steps per
+second.  The recommended default h is the largest step whose maximum error is below
+``--tol`` (1 mHz) for both orderings (and, separately, per ordering); from the smallest step
+of each ordering, ``error ~ C h`` gives the step that the criterion needs.
+
+Case 1 needs the FFC design (``orchestrator.analysis.ffc``); when that module does not exist,
+or case 1 fails to build or run, the output says so and the study goes on with the other
+cases.
 
 The table is written as ``convergence.csv`` and ``convergence.md`` to ``--out``; by default
 ``benchmarks/results/`` when git ignores it, otherwise ``/tmp/mgcosim_convergence``.
@@ -48,29 +56,46 @@ import numpy as np
 import pandas as pd
 
 from orchestrator.analysis import ffc
-from orchestrator.microgrid import scenario
+from orchestrator.cosim import fmus
+from orchestrator.microgrid import builder, scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 F0 = 60.0  # Hz
 ORDERINGS = ("feedthrough", "jacobi")
-REF_ORDERING = "feedthrough"
+DG_KINDS = ("SynchronousGenerator", "InverterGenerator")
+
+
+def other(ordering: str) -> str:
+    """The other ordering of :data:`ORDERINGS`.
+
+    Parameters
+    ----------
+    ordering : str
+
+    Returns
+    -------
+    str
+    """
+    return ORDERINGS[1 - ORDERINGS.index(ordering)]
 
 
 @dataclass
 class Run:
-    """One co-simulation of the study and its error against the reference."""
+    """One co-simulation of the study and its errors against the references."""
 
     case: int
     ordering: str
     step: float  # s
+    h_int: float  # s: the DG sub-step
     freq: pd.Series  # Hz, indexed by the grid sample number
     steps: int
     wall: float  # s
-    max_err: float = math.nan  # Hz
+    engine: str = ""
+    max_err: float = math.nan  # Hz, against the other ordering's reference
     t_max_err: float = math.nan  # s
     rms_err: float = math.nan  # Hz
-    ext_err: float = math.nan  # Hz, largest error against the extrapolated solution
-    role: str = ""  # "reference", "ref. check" or ""
+    own_err: float = math.nan  # Hz, largest error against the own ordering's reference
+    role: str = ""  # "ref. run" or ""
 
 
 def default_out() -> Path:
@@ -114,7 +139,27 @@ def decimation_for(step: float, grid: float) -> int:
     return n
 
 
-def run_one(scn: scenario.Scenario, ordering: str, step: float, grid: float) -> Run:
+def default_substep() -> float:
+    """The DG FMUs' default sub-step ``h_int`` in seconds (they must agree).
+
+    Returns
+    -------
+    float
+    """
+    values = {kind: float(fmus.start_values(kind)["h_int"]) for kind in DG_KINDS}
+    if len(set(values.values())) != 1:
+        raise RuntimeError(f"the DG kinds have different default sub-steps: {values}")
+    return next(iter(values.values()))
+
+
+def run_one(
+    scn: scenario.Scenario,
+    ordering: str,
+    step: float,
+    grid: float,
+    h_int: float | None = None,
+    engine: str | None = None,
+) -> Run:
     """Run the scenario at one step and ordering; the COI frequency on the common grid.
 
     Parameters
@@ -125,6 +170,10 @@ def run_one(scn: scenario.Scenario, ordering: str, step: float, grid: float) -> 
         Communication step h in seconds.
     grid : float
         Sampling interval of the recorded frequency in seconds.
+    h_int : float, optional
+        The DG FMUs' sub-step in seconds (default: the FMUs' own).
+    engine : {"compiled", "python"}, optional
+        The master's engine (default: the scenario's).
 
     Returns
     -------
@@ -135,8 +184,15 @@ def run_one(scn: scenario.Scenario, ordering: str, step: float, grid: float) -> 
         ordering=ordering,
         decimation=decimation_for(step, grid),
         record=("sup.f_coi",),
+        engine=engine or scn.engine,
     )
-    res = ffc.simulate(s)
+    system = builder.build(s, ffc.sets_for(s))
+    if h_int is not None:
+        dg = set(system.sg + system.ig)
+        for comp in system.components:
+            if comp.name in dg:
+                comp.start = {**comp.start, "h_int": h_int}
+    res = builder.make_master(system, s).run(s.stop_time, system.events)
     if not res.ok:
         raise RuntimeError(f"case {scn.case}, {ordering}, h = {step * 1e3:g} ms: {res.error}")
     t = res.data.index.to_numpy()
@@ -144,7 +200,8 @@ def run_one(scn: scenario.Scenario, ordering: str, step: float, grid: float) -> 
     if np.max(np.abs(k * grid - t)) > 1e-6 * grid:
         raise RuntimeError(f"h = {step} s: recorded times are off the {grid} s grid")
     freq = pd.Series(res.data["sup.f_coi"].to_numpy() * F0, index=k)
-    return Run(scn.case, ordering, step, freq, res.steps, res.wall_time)
+    hi = h_int if h_int is not None else default_substep()
+    return Run(scn.case, ordering, step, hi, freq, res.steps, res.wall_time, s.engine)
 
 
 def errors(freq: pd.Series, ref: pd.Series, grid: float) -> tuple[float, float, float]:
@@ -173,16 +230,36 @@ def errors(freq: pd.Series, ref: pd.Series, grid: float) -> tuple[float, float, 
     return float(err[j]), float(freq.index[j] * grid), float(np.sqrt(np.mean(err**2)))
 
 
-def compare(run: Run, ref: Run, grid: float) -> None:
-    """Fill in the run's largest and rms frequency error against the reference.
+def extrapolated(fine: pd.Series, coarse: pd.Series) -> pd.Series:
+    """First-order Richardson extrapolation ``2 f(h / 2) - f(h)`` of two runs.
 
     Parameters
     ----------
-    run, ref : Run
+    fine, coarse : pandas.Series
+        The runs at h / 2 and h, on the same grid.
+
+    Returns
+    -------
+    pandas.Series
+    """
+    if not fine.index.equals(coarse.index):
+        raise RuntimeError("the two reference runs are on different grids")
+    return 2.0 * fine - coarse
+
+
+def compare(run: Run, refs: dict[str, pd.Series], grid: float) -> None:
+    """Fill in the run's errors: against the other ordering's reference, and its own.
+
+    Parameters
+    ----------
+    run : Run
+    refs : dict of str to pandas.Series
+        The extrapolated reference of each ordering.
     grid : float
         Sampling interval in seconds.
     """
-    run.max_err, run.t_max_err, run.rms_err = errors(run.freq, ref.freq, grid)
+    run.max_err, run.t_max_err, run.rms_err = errors(run.freq, refs[other(run.ordering)], grid)
+    run.own_err = errors(run.freq, refs[run.ordering], grid)[0]
 
 
 def recommend(
@@ -196,13 +273,13 @@ def recommend(
     Parameters
     ----------
     runs : list of Run
-        The compared runs of one case (the reference itself excluded).
+        The compared runs of one case (reference runs and sub-step variants excluded).
     tol : float
         Error criterion in Hz.
     orderings : sequence of str
     attr : str
-        The error compared: ``"max_err"`` (against the reference) or ``"ext_err"``
-        (against the extrapolated solution).
+        The error compared: ``"max_err"`` (against the other ordering's reference) or
+        ``"own_err"`` (against the ordering's own reference).
 
     Returns
     -------
@@ -252,11 +329,12 @@ def table(runs: list[Run]) -> pd.DataFrame:
                 "case": r.case,
                 "ordering": r.ordering,
                 "h_ms": round(r.step * 1e3, 6),
+                "h_int_ms": round(r.h_int * 1e3, 6),
                 "role": r.role,
                 "max_err_mHz": r.max_err * 1e3,
                 "t_max_err_s": r.t_max_err,
                 "rms_err_mHz": r.rms_err * 1e3,
-                "max_err_ext_mHz": r.ext_err * 1e3,
+                "own_err_mHz": r.own_err * 1e3,
                 "f_min_Hz": float(r.freq.min()),
                 "wall_s": r.wall,
                 "steps_per_s": r.steps / r.wall if r.wall > 0 else math.nan,
@@ -269,11 +347,12 @@ HEADERS = {
     "case": "case",
     "ordering": "ordering",
     "h_ms": "h [ms]",
+    "h_int_ms": "h_int [ms]",
     "role": "role",
     "max_err_mHz": "max |f - f_ref| [mHz]",
     "t_max_err_s": "at t [s]",
     "rms_err_mHz": "rms [mHz]",
-    "max_err_ext_mHz": "max vs extrap. [mHz]",
+    "own_err_mHz": "max vs own ref. [mHz]",
     "f_min_Hz": "f_min [Hz]",
     "wall_s": "wall [s]",
     "steps_per_s": "steps/s",
@@ -282,11 +361,12 @@ FORMATS = {
     "case": "{:d}",
     "ordering": "{}",
     "h_ms": "{:g}",
+    "h_int_ms": "{:g}",
     "role": "{}",
     "max_err_mHz": "{:.4g}",
     "t_max_err_s": "{:.2f}",
     "rms_err_mHz": "{:.4g}",
-    "max_err_ext_mHz": "{:.4g}",
+    "own_err_mHz": "{:.4g}",
     "f_min_Hz": "{:.4f}",
     "wall_s": "{:.1f}",
     "steps_per_s": "{:.0f}",
@@ -359,14 +439,28 @@ def main(argv: list[str] | None = None) -> int:
         type=float,
         nargs="+",
         default=[0.5, 1.0, 2.0, 5.0, 10.0],
-        help="steps h compared with the reference, in ms",
+        help="steps h compared with the references, in ms",
     )
     ap.add_argument("--ref-step", type=float, default=0.1, help="reference step in ms (0.1)")
     ap.add_argument(
-        "--no-ref-check",
-        dest="ref_check",
-        action="store_false",
-        help="skip the run at h_ref / 2 that estimates the reference's own error",
+        "--ref-engine",
+        choices=("python", "compiled"),
+        default="python",
+        help="engine of the reference runs (default python; the others use the scenario's)",
+    )
+    ap.add_argument(
+        "--substeps",
+        type=float,
+        nargs="*",
+        default=[0.1, 0.25, 0.5, 1.0],
+        help="DG sub-steps h_int studied, in ms",
+    )
+    ap.add_argument(
+        "--substep-steps",
+        type=float,
+        nargs="*",
+        default=[0.5, 1.0],
+        help="steps h at which the DG sub-steps are studied, in ms",
     )
     ap.add_argument("--grid", type=float, default=10.0, help="common sampling grid in ms (10)")
     ap.add_argument("--tol", type=float, default=1.0, help="error criterion in mHz (1)")
@@ -377,70 +471,113 @@ def main(argv: list[str] | None = None) -> int:
     grid = args.grid * 1e-3
     tol = args.tol * 1e-3
     h_ref = args.ref_step * 1e-3
-    steps = sorted({h * 1e-3 for h in args.steps if abs(h - args.ref_step) > 1e-12})
+    steps = sorted({h * 1e-3 for h in args.steps})
+    sub_default = default_substep()
     base = scenario.load(args.scenario)
     ops = ", ".join(
         f"{o.switch} {o.action}s at {o.time:g} s" for o in base.operations if o.time < args.stop
     )
     print(f"scenario {base.name} ({args.scenario.name}): {ops}; stop {args.stop:g} s")
     print(
-        f"reference: {REF_ORDERING} ordering at h = {args.ref_step:g} ms; "
-        f"sup.f_coi x {F0:g} Hz sampled every {args.grid:g} ms; criterion {args.tol:g} mHz"
+        f"references: each ordering at h = {args.ref_step:g} and {args.ref_step / 2:g} ms "
+        f"({args.ref_engine} engine), extrapolated 2 f(h/2) - f(h); every run against the "
+        f"other ordering's reference; sup.f_coi x {F0:g} Hz every {args.grid:g} ms; criterion "
+        f"{args.tol:g} mHz; DG sub-step h_int = {sub_default * 1e3:g} ms unless the row says "
+        f"otherwise; runs under test: {base.engine} engine"
     )
     all_runs: list[Run] = []
-    recommended: dict[int, dict[str, float | None]] = {}
+    lines: list[str] = []
+
+    def ms(h):
+        return "none of the steps" if h is None else f"{h * 1e3:g} ms"
+
     for case in args.cases:
         why = case_available(case)
         # operations after the stop time are left out (a shortened study)
         ops_in = tuple(o for o in base.operations if o.time < args.stop)
         scn = base.with_changes(case=case, stop_time=args.stop, operations=ops_in)
+        ref_runs: dict[tuple[str, float], Run] = {}
         if why is None:
             try:
-                t0 = time.perf_counter()
-                ref = run_one(scn, REF_ORDERING, h_ref, grid)
+                for o in ORDERINGS:
+                    for h in (h_ref, h_ref / 2):
+                        t0 = time.perf_counter()
+                        ref_runs[(o, h)] = r = run_one(scn, o, h, grid, engine=args.ref_engine)
+                        r.role = "ref. run"
+                        print(
+                            f"  case {case} reference {o:>11s} h = {h * 1e3:g} ms: "
+                            f"{time.perf_counter() - t0:.1f} s",
+                            file=sys.stderr,
+                        )
             except Exception as exc:  # noqa: BLE001 - report and go on with other cases
                 why = f"it does not run: {type(exc).__name__}: {exc}"
         if why is not None:
             print(f"\ncase {case}: not available yet: {why}")
             continue
-        print(f"\ncase {case}: reference run {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+        refs = {
+            o: extrapolated(ref_runs[(o, h_ref / 2)].freq, ref_runs[(o, h_ref)].freq)
+            for o in ORDERINGS
+        }
+        agree, t_agree, rms_agree = errors(refs["feedthrough"], refs["jacobi"], grid)
+        raw = errors(
+            ref_runs[("feedthrough", h_ref / 2)].freq, ref_runs[("jacobi", h_ref / 2)].freq, grid
+        )[0]
+        plan = [(o, h, None) for o in ORDERINGS for h in steps]
+        for h in sorted({x * 1e-3 for x in args.substep_steps}):
+            for hi in sorted({x * 1e-3 for x in args.substeps}):
+                if hi <= h * (1 + 1e-9) and abs(hi - sub_default) > 1e-12:
+                    plan.append(("feedthrough", h, hi))
         runs = []
-        plan = [(o, h) for o in ORDERINGS for h in ([h_ref] if o != REF_ORDERING else []) + steps]
-        if args.ref_check:
-            plan.insert(0, (REF_ORDERING, h_ref / 2))
-        for ordering, h in plan:
-            r = run_one(scn, ordering, h, grid)
-            compare(r, ref, grid)
+        for ordering, h, hi in plan:
+            r = run_one(scn, ordering, h, grid, h_int=hi)
+            compare(r, refs, grid)
             runs.append(r)
             print(
-                f"  case {case} {ordering:>11s} h = {h * 1e3:g} ms: "
-                f"max {r.max_err * 1e3:.4g} mHz, {r.wall:.1f} s",
+                f"  case {case} {ordering:>11s} h = {h * 1e3:g} ms, h_int = {r.h_int * 1e3:g} "
+                f"ms: max {r.max_err * 1e3:.4g} mHz, {r.wall:.1f} s",
                 file=sys.stderr,
             )
-        ref.max_err = ref.rms_err = 0.0
-        ref.t_max_err = math.nan
-        ref.role = "reference"
-        if args.ref_check:
-            runs[0].role = "ref. check"
-        compared = [r for r in runs if r.step > h_ref]
-        rec: dict[str, object] = {"both": recommend(compared, tol)}
+        for r in ref_runs.values():
+            compare(r, refs, grid)
+        main_runs = [r for r in runs if r.h_int == sub_default]
+        rec = {"both": recommend(main_runs, tol)}
         for o in ORDERINGS:
-            rec[o] = recommend(compared, tol, (o,))
-        case_runs = [ref, *runs]
-        if args.ref_check:
-            # first-order Richardson extrapolation from h_ref and h_ref / 2
-            half = runs[0]
-            ext = 2.0 * half.freq - ref.freq
-            for r in case_runs:
-                r.ext_err = errors(r.freq, ext, grid)[0]
-            rec["ref_own_error"] = 2.0 * half.max_err  # first order: e(h) = 2 e(h / 2)
-            rec["ext_both"] = recommend(compared, tol, ORDERINGS, attr="ext_err")
-            for o in ORDERINGS:
-                # error ~ C h: C from the ordering's smallest step, then the h for tol
-                r0 = min((r for r in case_runs if r.ordering == o), key=lambda r: r.step)
-                rec[f"h_tol_{o}"] = tol / (r0.ext_err / r0.step) if r0.ext_err > 0 else math.inf
-        recommended[case] = rec
-        all_runs += sorted(case_runs, key=lambda r: (ORDERINGS.index(r.ordering), r.step))
+            rec[o] = recommend(main_runs, tol, (o,))
+        lines.append(
+            f"case {case}: the two references (feedthrough and jacobi, each extrapolated from "
+            f"{args.ref_step:g} and {args.ref_step / 2:g} ms) differ by {agree * 1e3:.3g} mHz at "
+            f"most (at t = {t_agree:.2f} s, rms {rms_agree * 1e3:.2g} mHz); the raw "
+            f"{args.ref_step / 2:g} ms runs differ by {raw * 1e3:.3g} mHz"
+        )
+        lines.append(
+            f"case {case}: recommended default h = {ms(rec['both'])} (the largest h with "
+            f"max |f - f_ref| < {args.tol:g} mHz for both orderings); feedthrough alone: "
+            f"{ms(rec['feedthrough'])}, jacobi alone: {ms(rec['jacobi'])}"
+        )
+        h_tol = {}
+        for o in ORDERINGS:
+            r0 = min((r for r in main_runs if r.ordering == o), key=lambda r: r.step)
+            h_tol[o] = tol / (r0.max_err / r0.step) if r0.max_err > 0 else math.inf
+        lines.append(
+            f"case {case}: with error ~ C h (from the smallest step) the criterion needs "
+            f"h < {h_tol['feedthrough'] * 1e3:.2g} ms (feedthrough), "
+            f"h < {h_tol['jacobi'] * 1e3:.2g} ms (jacobi)"
+        )
+        for h in sorted({r.step for r in runs if r.h_int != sub_default}):
+            at = sorted(
+                (r for r in runs if r.ordering == "feedthrough" and r.step == h),
+                key=lambda r: r.h_int,
+            )
+            errs = ", ".join(f"{r.h_int * 1e3:g} ms: {r.max_err * 1e3:.4g}" for r in at)
+            lines.append(
+                f"case {case}: DG sub-step at h = {h * 1e3:g} ms (feedthrough), max |f - f_ref| "
+                f"[mHz] by h_int: {errs}"
+            )
+        case_runs = [*ref_runs.values(), *runs]
+        all_runs += sorted(
+            case_runs,
+            key=lambda r: (r.role != "ref. run", ORDERINGS.index(r.ordering), r.step, r.h_int),
+        )
 
     if not all_runs:
         print("no case ran")
@@ -449,26 +586,6 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(format_text(df))
     print()
-    lines = []
-
-    def ms(h):
-        return "none of the steps" if h is None else f"{h * 1e3:g} ms"
-
-    for case, rec in recommended.items():
-        lines.append(
-            f"case {case}: recommended default h = {ms(rec['both'])} (the largest h > "
-            f"{args.ref_step:g} ms with max |f - f_ref| < {args.tol:g} mHz for both orderings); "
-            f"feedthrough alone: {ms(rec['feedthrough'])}, jacobi alone: {ms(rec['jacobi'])}"
-        )
-        if "ref_own_error" in rec:
-            lines.append(
-                f"case {case}: the reference's own error (first order: 2 max |f(h_ref) - "
-                f"f(h_ref / 2)|) is about {rec['ref_own_error'] * 1e3:.3g} mHz; against the "
-                f"extrapolated solution 2 f(h_ref / 2) - f(h_ref) the largest h below "
-                f"{args.tol:g} mHz for both orderings is {ms(rec['ext_both'])}; with error ~ C h "
-                f"the criterion needs h < {rec['h_tol_feedthrough'] * 1e3:.2g} ms (feedthrough), "
-                f"h < {rec['h_tol_jacobi'] * 1e3:.2g} ms (jacobi)"
-            )
     print("\n".join(lines))
     out = args.out if args.out is not None else default_out()
     out.mkdir(parents=True, exist_ok=True)
