@@ -10,17 +10,20 @@ Python-side cost is the same in every row):
 
 * "call overhead": set the DG Norton currents to the values they already have and read
   every Real output.  Nothing is solved (the inputs did not change); this is the cost of the
-  two fmi2 calls from Python, which a compiled master does not pay;
+  two fmi2 calls from Python, which a compiled master does not pay.  It is measured right
+  after each solve (the same calls again), so both figures see the same machine load;
 * "solve": change the Norton currents (by a random 1e-4 of their values: a change as from
   one step to the next, but not a smooth one, so that the solver's extrapolated start does
   not help) and read every output; "solve only" is that minus the call overhead;
 * "solve, new topology": toggle a switch (Y rebuilt, Jacobian refactorized) and read;
 * "doStep h with changed inputs + read outputs": the full per-step cost for a master;
-* "replay": the Network inputs of a real run, the single-event scenario's first operation
-  (TSW4 closes) moved to 0.5 s, stopped at 1.5 s, case 2, at the default step
-  ``DEFAULT_STEP`` (recorded by the Python master first, then fed to a fresh Network
-  instance step by step: set the currents, apply the switch event, doStep, read every
-  output).  Median, mean and 90th percentile of the per-step cost, minus the call overhead.
+* "replay": the Network inputs of real runs, case 2 at the default step ``DEFAULT_STEP``,
+  recorded by the master first, then fed to a fresh Network instance step by step (set the
+  inputs, apply the switch events, read every output, doStep): the single-event scenario's
+  first operation (TSW4 closes) moved to 0.5 s, stopped at 1.5 s; and the restoration
+  scenario from 9.5 to 12 s (TSW1 closes at 10 s; the RegD load variation and the PV change
+  ``load_scale`` and ``P_pv`` at every step).  Median, mean and 90th percentile of the
+  per-step cost, minus the call overhead.
 
 * "scaling" (``--scaling``): Network FMUs built for larger feeders (``--dim N_NODE=...``),
   made of copies of the test microgrid joined in a binary tree (each copy's loads divided by
@@ -62,6 +65,7 @@ from orchestrator.microgrid import network as nw  # noqa: E402
 from orchestrator.microgrid.scenario import DEFAULT_STEP, Operation  # noqa: E402
 
 T_OP, STOP = 0.5, 1.5
+RESTORATION_FROM, RESTORATION_STOP = 9.5, 12.0
 N_SETS = 64
 
 
@@ -94,8 +98,18 @@ def _median_us(fn, n: int) -> float:
     return statistics.median(times) / 1e3
 
 
-def recorded_inputs():
-    """The Network's start values, switch events and DG currents of the replayed run.
+def recorded_inputs(name: str, t_op: float | None, stop: float):
+    """The Network's start values, switch events and inputs in a run of a shipped scenario.
+
+    Parameters
+    ----------
+    name : str
+        The scenario file's stem (``scenarios/<name>.toml``), run in case 2 at the default
+        step.
+    t_op : float or None
+        Move the first operation there and leave the others out (None: keep them).
+    stop : float
+        Stop time in s.
 
     Returns
     -------
@@ -105,18 +119,21 @@ def recorded_inputs():
         Time, switch variable and value of each switch event.
     times : numpy.ndarray
         Communication points.
-    currents : dict of str to numpy.ndarray
-        ``I_re[k]``, ``I_im[k]`` at every communication point.
+    inputs : dict of str to numpy.ndarray
+        ``I_re[k]``, ``I_im[k]``, ``load_scale``, ``P_pv[k]`` at every communication point.
     """
-    base = scenario.load(ROOT / "scenarios" / "single_event.toml")
-    first = base.operations[0]
-    op = Operation(time=T_OP, switch=first.switch, action=first.action, ffc=first.ffc)
-    n_dg = 8
+    base = scenario.load(ROOT / "scenarios" / f"{name}.toml")
+    ops = tuple(o for o in base.operations if o.time < stop)
+    if t_op is not None:
+        first = base.operations[0]
+        ops = (Operation(time=t_op, switch=first.switch, action=first.action, ffc=first.ffc),)
+    n_dg, n_pv = 8, 4
     names = [f"I_{p}[{k + 1}]" for p in ("re", "im") for k in range(n_dg)]
+    names += ["load_scale"] + [f"P_pv[{k + 1}]" for k in range(n_pv)]
     scn = base.with_changes(
         case=2,
-        stop_time=STOP,
-        operations=(op,),
+        stop_time=stop,
+        operations=ops,
         step=DEFAULT_STEP,
         decimation=1,
         record=tuple(f"net.{x}" for x in names),
@@ -201,10 +218,6 @@ def main(argv: list[str] | None = None) -> int:
         check(d, set_real(c, in_vr, n_in, vals[k % N_SETS]), "fmi2SetReal")
         check(d, get_real(c, out_vr, n_out, out), "fmi2GetReal")
 
-    def same(k):
-        check(d, set_real(c, in_vr, n_in, vals[0]), "fmi2SetReal")
-        check(d, get_real(c, out_vr, n_out, out), "fmi2GetReal")
-
     def solve_topology(k):
         check(d, set_bool(c, sw_vr, 1, sw_val[k % 2]), "fmi2SetBoolean")
         check(d, get_real(c, out_vr, n_out, out), "fmi2GetReal")
@@ -227,10 +240,18 @@ def main(argv: list[str] | None = None) -> int:
         check(d, get_int(c, it_vr, 2, it), "fmi2GetInteger")
         iters.append(it[0])
     res = {}
-    same(0)
-    overhead = _median_us(same, args.n)
-    res["call overhead: same inputs set, outputs read (no solve)"] = overhead
-    changed = _median_us(solve, args.n)
+    t_solve, t_same = [], []
+    for k in range(args.n):  # alternating: both see the same conditions
+        t0 = time.perf_counter_ns()
+        solve(k)
+        t1 = time.perf_counter_ns()
+        check(d, set_real(c, in_vr, n_in, vals[k % N_SETS]), "fmi2SetReal")
+        check(d, get_real(c, out_vr, n_out, out), "fmi2GetReal")
+        t_solve.append(t1 - t0)
+        t_same.append(time.perf_counter_ns() - t1)
+    overhead = statistics.median(t_same) / 1e3
+    changed = statistics.median(t_solve) / 1e3
+    res["call overhead: same inputs set again, outputs read (no solve)"] = overhead
     res["solve: DG currents changed, outputs read"] = changed
     res["  solve only (minus the call overhead)"] = changed - overhead
     res["solve, new topology (a switch toggled)"] = _median_us(solve_topology, args.n // 4)
@@ -251,16 +272,18 @@ def main(argv: list[str] | None = None) -> int:
     d.free()
 
     if args.replay:
-        replay(args, path, h)
+        replay(args, path, h, "single_event", T_OP, STOP, 0.0)
+        replay(args, path, h, "restoration", None, RESTORATION_STOP, RESTORATION_FROM)
     if args.scaling:
         scaling(args.scaling, min(args.n, 1000))
     return 0
 
 
-def replay(args, path, h: float) -> None:
-    """Feed a recorded run's Network inputs to a fresh instance and time every step."""
+def replay(args, path, h: float, name: str, t_op, stop: float, t_from: float) -> None:
+    """Feed a recorded run's Network inputs to a fresh instance and time every step from
+    ``t_from`` on (the steps before bring the instance to the recorded state untimed)."""
     t_rec = time.perf_counter()
-    start, events, times, cur = recorded_inputs()
+    start, events, times, cur = recorded_inputs(name, t_op, stop)
     t_rec = time.perf_counter() - t_rec
     d = Driver(path)
     if not d.ok:
@@ -283,13 +306,7 @@ def replay(args, path, h: float) -> None:
     sw = {}
     for te, var, val in events:
         sw.setdefault(int(round(te / h)), []).append(((ctypes.c_uint * 1)(d.vr[var]), val))
-    same_buf = bufs[0]
-
-    def overhead_call():
-        check(d, set_real(c, in_vr, len(names), same_buf), "fmi2SetReal")
-        check(d, get_real(c, out_vr, len(out_names), out), "fmi2GetReal")
-
-    cost, n_iter, n_fac = [], [], []
+    cost, over, n_iter, n_fac = [], [], [], []
     t = float(times[0])
     for k in range(len(times)):
         t0 = time.perf_counter_ns()
@@ -298,22 +315,30 @@ def replay(args, path, h: float) -> None:
         check(d, set_real(c, in_vr, len(names), bufs[k]), f"fmi2SetReal at t = {t:.6f}")
         check(d, get_real(c, out_vr, len(out_names), out), f"fmi2GetReal at t = {t:.6f}")
         t1 = time.perf_counter_ns()
+        # the same calls again: nothing changed, nothing is solved (the call overhead, measured
+        # step by step under the same conditions)
+        check(d, set_real(c, in_vr, len(names), bufs[k]), f"fmi2SetReal at t = {t:.6f}")
+        check(d, get_real(c, out_vr, len(out_names), out), f"fmi2GetReal at t = {t:.6f}")
+        t2 = time.perf_counter_ns()
         check(d, get_int(c, it_vr, 2, it), "fmi2GetInteger")
-        n_iter.append(it[0])
-        n_fac.append(it[1])
+        if t >= t_from - 1e-9:
+            n_iter.append(it[0])
+            n_fac.append(it[1])
+            cost.append(t1 - t0)
+            over.append(t2 - t1)
         if k + 1 < len(times):
             check(d, do_step(c, t, h, 1), f"fmi2DoStep at t = {t:.6f}")
             t = float(times[k + 1])
-        cost.append(t1 - t0)
-    same_buf = bufs[-1]
-    overhead = _median_us(lambda k: overhead_call(), args.n)
+    overhead = statistics.median(over) / 1e3
     check(d, raw["fmi2Terminate"](c), "fmi2Terminate")
     d.free()
     cost_us = np.array(cost) / 1e3 - overhead
     n_iter = np.array(n_iter)
+    ops = ", ".join(f"{var} -> {int(val)} at {te:g} s" for te, var, val in events) or "none"
     print(
-        f"replay: {len(times)} steps of h = {h * 1e3:g} ms, single-event window (TSW4 closes at "
-        f"{T_OP:g} s), case 2 (recorded by the master in {t_rec:.1f} s)"
+        f"replay {name}: {len(cost)} steps of h = {h * 1e3:g} ms from {t_from:g} to {stop:g} s "
+        f"(switch events: {ops}; load_scale {np.min(cur['load_scale']):.4f} to "
+        f"{np.max(cur['load_scale']):.4f}), case 2, recorded by the master in {t_rec:.1f} s"
     )
     print(f"  call overhead (same inputs, outputs read)                  {overhead:8.2f} us")
     print(
@@ -322,7 +347,7 @@ def replay(args, path, h: float) -> None:
     )
     print(
         f"  linear solves per step: median {np.median(n_iter):g}, mean {np.mean(n_iter):.2f}, "
-        f"max {np.max(n_iter)}; factorizations in the run: {int(np.sum(n_fac))}"
+        f"max {np.max(n_iter)}; factorizations: {int(np.sum(n_fac))}"
     )
 
 

@@ -998,7 +998,9 @@ static void prepare(ModelInstance *comp) {
         for (k = 0; k < DIM_N_PV; k++) net->load_key[2 + k] = RA(P_pv, k);
         net->loads_valid = 1;
         net->f_valid = 0;
-        net->j_valid = 0; /* the loads' constant-impedance part is in the Jacobian */
+        /* the factorization stays: its loads' part is old, but a chord Jacobian is only
+         * renewed when it converges too slowly (a load_scale or P_pv signal changes the
+         * loads a little at every step) */
     }
     memset(net->inj, 0, 2 * (size_t)net->n * sizeof(double));
     for (k = 0; k < d->n_dg; k++) {
@@ -1010,16 +1012,25 @@ static void prepare(ModelInstance *comp) {
 /* The warm start: the last solution, its mismatch known from the last solve when the
  * mismatch function did not change (minus the change of the DG currents), or the
  * extrapolation of the last solutions (same switch states; quadratic 3 v - 3 v_1 + v_2 from
- * three, linear 2 v - v_1 from two) when that has a smaller mismatch.  Returns 1 when net->F
- * holds the mismatch at net->x (squared norm in *s2_out, largest component in *fm_out). */
+ * three, linear 2 v - v_1 from two) when that has a smaller mismatch, or when the loads
+ * changed (then the last solution's mismatch is not known).  Returns 1 when net->F holds
+ * the mismatch at net->x (squared norm in *s2_out, largest excess in *fm_out). */
 static int warm_start(ModelInstance *comp, double *s2_out, double *fm_out) {
     Net *net = NET;
     const NetData *d = &net->d;
     const int n = net->n;
     double s2, fm, s2p, fmp;
-    int k, i;
-    if (!net->f_valid || memcmp(net->x, net->x_last, 2 * (size_t)n * sizeof(double)) != 0)
-        return 0;
+    int k, i, known;
+    if (memcmp(net->x, net->x_last, 2 * (size_t)n * sizeof(double)) != 0) return 0;
+    known = net->f_valid;
+    if (!known) {
+        /* the last solution, but the loads, PV or V_lo changed (a load_scale signal): its
+         * mismatch is not known; start from the extrapolation when there is one */
+        if (DATA.have_prev < 1) return 0;
+        s2 = HUGE_VAL;
+        fm = HUGE_VAL;
+        goto extrapolate;
+    }
     memcpy(net->F, net->f_last, 2 * (size_t)n * sizeof(double));
     for (k = 0; k < d->n_dg; k++) {
         const int i2 = 2 * d->dg[k].node;
@@ -1031,6 +1042,7 @@ static int warm_start(ModelInstance *comp, double *s2_out, double *fm_out) {
     *s2_out = s2;
     *fm_out = fm;
     if (fm <= R(tol) || DATA.have_prev < 1) return 1;
+extrapolate:
     for (i = 0; i < n; i++) {
         const double vr = net->x[2 * i], vi = net->x[2 * i + 1];
         const double ar = DATA.v_prev_re[i], ai = DATA.v_prev_im[i];
@@ -1053,8 +1065,9 @@ static int warm_start(ModelInstance *comp, double *s2_out, double *fm_out) {
         swap_xf(net);
         *s2_out = s2p;
         *fm_out = fmp;
+        return 1;
     }
-    return 1;
+    return known; /* without the known mismatch, net->F is not that of net->x */
 }
 
 /* Solve from up to three start points: the warm start (last solution, neighbours), zero
