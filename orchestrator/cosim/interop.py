@@ -22,6 +22,15 @@ override manipulator.  Communication delays are connection annotations
 zero-delay system.  Continuous disturbance signals (RegD load, PV profiles) are not exported
 either; :func:`~orchestrator.studies.export.export_ssp` refuses a scenario that has them.
 
+fmpy.ssp (0.3)
+--------------
+``fmpy.ssp.simulate_ssp`` runs an export written with ``connectors="connected-inputs"``
+(with every connector listed it wires an unconnected input to the source of the input
+before it) and the system-level parameter set (:func:`fmpy_parameter_set`; fmpy ignores
+the SSD's bindings).  It sets every connected input to 0 for its first step (there is no
+initialization exchange), so its run starts with a dip of the frequency (62 mHz in
+``tests/studies/test_libcosim.py``) that decays; it has no way to apply ``events.json``.
+
 How libcosim's fixed-step (Jacobi) algorithm runs, and what our master does to agree
 -----------------------------------------------------------------------------------
 Read off every FMI call and value libcosim 0.11 (libcosimpy 0.0.6) makes on this system
@@ -72,6 +81,7 @@ __all__ = [
     "write_events",
     "run_libcosim",
     "run_master",
+    "fmpy_parameter_set",
     "EVENTS_FILE",
 ]
 
@@ -184,6 +194,49 @@ def run_master(
     """
     m = Master(components, connections, step=step, ordering=ordering, record=list(record))
     return m.run(stop_time, list(events))
+
+
+def fmpy_parameter_set(ssp_file: str | os.PathLike, name: str = ssp.PARAMETER_SET):
+    """The SSP's system-level parameter set, for ``fmpy.ssp.simulate_ssp(parameter_set=...)``.
+
+    fmpy 0.3 applies one parameter set, given at its call, to every component (names
+    qualified by the component), and ignores the bindings in the SSD.  Its reader keeps
+    every SSV value as a string, and its runner sets a Boolean to ``value != 0.0``, so a
+    ``"false"`` switch would be closed: here the values are typed (float, int, bool).
+
+    Parameters
+    ----------
+    ssp_file : path-like
+        A packed ``.ssp`` (fmpy reads archives only) written by
+        :func:`orchestrator.studies.export.export_ssp`, best with
+        ``connectors="connected-inputs"``.
+    name : str
+        The parameter set's name.
+
+    Returns
+    -------
+    fmpy.ssp.ssd.ParameterSet
+
+    Raises
+    ------
+    ValueError
+        If the system has no parameter set of that name.
+    """
+    from fmpy.ssp.ssd import read_ssd as fmpy_read_ssd
+
+    conv = {
+        "Real": float,
+        "Integer": int,
+        "Boolean": lambda v: str(v).strip().lower() in ("true", "1"),
+    }
+    for binding in fmpy_read_ssd(str(ssp_file)).system.parameterBindings:
+        for pset in binding.parameterValues:
+            if pset.name == name:
+                for p in pset.parameters:
+                    if p.type in conv:
+                        p.value = conv[p.type](p.value)
+                return pset
+    raise ValueError(f"{ssp_file}: the system has no parameter set named {name!r}")
 
 
 def _step_index(t: float, step: float, what: str) -> int:

@@ -15,7 +15,14 @@ has no element for is carried in annotations those tools ignore:
     </ssd:Connection>
 
 * the master's step, as libcosim's fixed-step algorithm annotation on DefaultExperiment
-  (``numWorkerThreads="0"`` runs it inline, see TOOL-NOTES.md).
+  (``numWorkerThreads="0"`` runs it inline, see TOOL-NOTES.md);
+* notes for an importer (``org.mgcosim.note`` on the system), e.g. the COI-frequency error
+  that a Jacobi importer gets at the written step.
+
+Every start value is in one named parameter set (:data:`PARAMETER_SET`), bound on each
+component (for importers that read bindings on components, such as libcosim) and once on
+the system with qualified names (``sg1.P0``, for importers that apply one parameter set to
+the whole system, such as ``fmpy.ssp.simulate_ssp``).
 
 Examples
 --------
@@ -43,7 +50,18 @@ from fmpy import read_model_description
 from orchestrator.cosim.delays import LinkModel
 from orchestrator.cosim.master import Component, Connection
 
-__all__ = ["SspSystem", "to_ssd", "from_ssd", "write_ssd", "read_ssd", "pack_ssp", "NS"]
+__all__ = [
+    "SspSystem",
+    "to_ssd",
+    "from_ssd",
+    "write_ssd",
+    "read_ssd",
+    "pack_ssp",
+    "notes",
+    "NS",
+    "PARAMETER_SET",
+    "CONNECTOR_CHOICES",
+]
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -53,6 +71,11 @@ NS = {
     "mg": "https://mgcosim.invalid/SSP/link",
 }
 LINK_ANNOTATION = "org.mgcosim.link"
+NOTE_ANNOTATION = "org.mgcosim.note"
+#: what ``to_ssd(connectors=...)`` takes
+CONNECTOR_CHOICES = ("all", "connected-inputs")
+#: the name of the one parameter set that holds every start value of an exported system
+PARAMETER_SET = "initial"
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 
@@ -91,6 +114,22 @@ def _connectors(
     return [(n, "inout", "Real") for n in sorted(used)]
 
 
+def _parameter_set(parent: ET.Element, name: str, values: list[tuple[str, object]]) -> None:
+    """A ParameterBinding with an inline ParameterSet ``name`` of ``(name, value)``."""
+    binding = ET.SubElement(parent, _q("ssd:ParameterBinding"))
+    holder = ET.SubElement(binding, _q("ssd:ParameterValues"))
+    pset = ET.SubElement(holder, _q("ssv:ParameterSet"), {"version": "1.0", "name": name})
+    params = ET.SubElement(pset, _q("ssv:Parameters"))
+    for pname, value in values:
+        p = ET.SubElement(params, _q("ssv:Parameter"), {"name": pname})
+        if isinstance(value, bool):
+            ET.SubElement(p, _q("ssv:Boolean"), {"value": "true" if value else "false"})
+        elif isinstance(value, int):
+            ET.SubElement(p, _q("ssv:Integer"), {"value": str(value)})
+        else:
+            ET.SubElement(p, _q("ssv:Real"), {"value": repr(float(value))})
+
+
 def to_ssd(
     components: list[Component],
     connections: list[Connection],
@@ -98,8 +137,16 @@ def to_ssd(
     name: str = "microgrid",
     stop_time: float | None = None,
     fmu_root: Path | None = None,
+    connectors: str = "all",
+    annotations: dict[str, str] | None = None,
 ) -> str:
     """Render an SSP 1.0 ``SystemStructure.ssd`` as text.
+
+    Every start value is in one named parameter set, :data:`PARAMETER_SET`, written twice
+    with the same values: on each component (its own variables; libcosim reads bindings
+    on components only and applies the first set of each, or the one named) and once on
+    the system with names qualified by the component (``sg1.P0``; for an importer that
+    applies one parameter set to the whole system, as ``fmpy.ssp.simulate_ssp`` does).
 
     Parameters
     ----------
@@ -113,9 +160,23 @@ def to_ssd(
     stop_time : float, optional
     fmu_root : Path, optional
         Folder that relative ``fmu`` paths are resolved against to list connectors.
+    connectors : {"all", "connected-inputs"}
+        List every input and output of each FMU as a connector, or every output and only
+        the inputs that a connection feeds (fmpy.ssp 0.3 wires an unconnected input
+        connector to the source of the input listed before it).
+    annotations : dict of str, optional
+        ``{name: text}`` written as ``org.mgcosim.note`` annotations on the system (what an
+        importer should know, e.g. the coupling error of a Jacobi importer at this step).
     """
+    if connectors not in CONNECTOR_CHOICES:
+        raise ValueError(
+            f"connectors = {connectors!r} must be one of {', '.join(CONNECTOR_CHOICES)}"
+        )
     root = ET.Element(_q("ssd:SystemStructureDescription"), {"version": "1.0", "name": name})
     system = ET.SubElement(root, _q("ssd:System"), {"name": name})
+    qualified = [(f"{c.name}.{k}", v) for c in components for k, v in c.start.items()]
+    if qualified:
+        _parameter_set(ET.SubElement(system, _q("ssd:ParameterBindings")), PARAMETER_SET, qualified)
     elements = ET.SubElement(system, _q("ssd:Elements"))
     used: dict[str, set[str]] = {c.name: set() for c in components}
     for c in connections:
@@ -133,24 +194,14 @@ def to_ssd(
         )
         conns = ET.SubElement(el, _q("ssd:Connectors"))
         for cname, kind, ctype in _connectors(comp, fmu_root, used[comp.name]):
+            fed = cname in used[comp.name]
+            if connectors == "connected-inputs" and kind == "input" and not fed:
+                continue
             cel = ET.SubElement(conns, _q("ssd:Connector"), {"name": cname, "kind": kind})
             ET.SubElement(cel, _q(f"ssc:{ctype}"))
         if comp.start:
             bindings = ET.SubElement(el, _q("ssd:ParameterBindings"))
-            binding = ET.SubElement(bindings, _q("ssd:ParameterBinding"))
-            values = ET.SubElement(binding, _q("ssd:ParameterValues"))
-            pset = ET.SubElement(
-                values, _q("ssv:ParameterSet"), {"version": "1.0", "name": f"{comp.name}_start"}
-            )
-            params = ET.SubElement(pset, _q("ssv:Parameters"))
-            for pname, value in comp.start.items():
-                p = ET.SubElement(params, _q("ssv:Parameter"), {"name": pname})
-                if isinstance(value, bool):
-                    ET.SubElement(p, _q("ssv:Boolean"), {"value": "true" if value else "false"})
-                elif isinstance(value, int):
-                    ET.SubElement(p, _q("ssv:Integer"), {"value": str(value)})
-                else:
-                    ET.SubElement(p, _q("ssv:Real"), {"value": repr(float(value))})
+            _parameter_set(bindings, PARAMETER_SET, list(comp.start.items()))
     cons = ET.SubElement(system, _q("ssd:Connections"))
     for c in connections:
         el = ET.SubElement(
@@ -177,6 +228,11 @@ def to_ssd(
             if c.link.seed is not None:
                 attrs["seed"] = str(c.link.seed)
             ET.SubElement(ann, _q("mg:Link"), attrs)
+    if annotations:
+        anns = ET.SubElement(system, _q("ssd:Annotations"))
+        for key, text in annotations.items():
+            ann = ET.SubElement(anns, _q("ssc:Annotation"), {"type": NOTE_ANNOTATION})
+            ET.SubElement(ann, _q("mg:Note"), {"name": key}).text = text
     exp_attrs = {"startTime": "0.0"}
     if stop_time is not None:
         exp_attrs["stopTime"] = repr(float(stop_time))
@@ -241,6 +297,24 @@ def from_ssd(text: str, base: Path | None = None) -> SspSystem:
         }
         comps.append(Component(el.get("name"), path, start))
     names = {c.name for c in comps}
+    # a set bound on the system: names qualified by the component ("sg1.P0")
+    by_name = {c.name: c for c in comps}
+    for p in system.findall(
+        "ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues/"
+        "ssv:ParameterSet/ssv:Parameters/ssv:Parameter",
+        NS,
+    ):
+        qname = p.get("name") or ""
+        owner = max((n for n in names if qname.startswith(n + ".")), key=len, default=None)
+        if owner is None:
+            raise ValueError(f"system parameter {qname!r}: no component {qname.split('.')[0]!r}")
+        var, value = qname[len(owner) + 1 :], _value(p)
+        start = by_name[owner].start
+        if var in start and start[var] != value:
+            raise ValueError(
+                f"parameter {qname!r} = {value!r} on the system, {start[var]!r} on the component"
+            )
+        start[var] = value
     conns = []
     for el in system.findall("ssd:Connections/ssd:Connection", NS):
         a = {k: el.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector")}
@@ -283,6 +357,33 @@ def from_ssd(text: str, base: Path | None = None) -> SspSystem:
         if fs is not None:
             step = float(fs.get("baseStepSize"))
     return SspSystem(system.get("name", ""), comps, conns, step, stop)
+
+
+def notes(path: str | os.PathLike) -> dict[str, str]:
+    """The ``org.mgcosim.note`` annotations of an SSD (file, folder or ``.ssp``).
+
+    Parameters
+    ----------
+    path : path-like
+
+    Returns
+    -------
+    dict
+        ``{name: text}``.
+    """
+    path = Path(path)
+    if path.suffix == ".ssp":
+        with zipfile.ZipFile(path) as zf:
+            text = zf.read("SystemStructure.ssd").decode()
+    else:
+        text = (path / "SystemStructure.ssd" if path.is_dir() else path).read_text()
+    root = ET.fromstring(text)
+    out = {}
+    for ann in root.findall("ssd:System/ssd:Annotations/ssc:Annotation", NS):
+        if ann.get("type") == NOTE_ANNOTATION:
+            for note in ann.findall("mg:Note", NS):
+                out[note.get("name")] = (note.text or "").strip()
+    return out
 
 
 def write_ssd(path: str | os.PathLike, components, connections, step, **kw) -> Path:

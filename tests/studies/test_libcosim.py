@@ -10,6 +10,7 @@ must equal our Jacobi run's within 1e-9 Hz at every step of the 25 s.
 from __future__ import annotations
 
 import dataclasses
+import re
 import time
 import xml.etree.ElementTree as ET
 import zipfile
@@ -293,3 +294,143 @@ def test_libcosim_sampled_every_n_steps_equals_every_step(exported):
     assert set(sampled["net.energized[1]"].iloc[1:]) <= {0.0, 1.0}
     with pytest.raises(ValueError, match="sample_every"):
         interop.run_libcosim(out, 0.01, step, observe=observe, sample_every=0.003)
+
+
+def test_every_binding_is_in_one_named_parameter_set(study, exported):
+    """One parameter set, ssp.PARAMETER_SET, holds every start value: on each component
+    (libcosim) and once on the system with qualified names (fmpy.ssp), the same values."""
+    _, system = study
+    out, _ = exported
+    root = ET.parse(out / "SystemStructure.ssd").getroot()
+    sets = root.findall(".//ssv:ParameterSet", ssp.NS)
+    assert {s.get("name") for s in sets} == {ssp.PARAMETER_SET}
+    on_system = root.findall(
+        "ssd:System/ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues/"
+        "ssv:ParameterSet/ssv:Parameters/ssv:Parameter",
+        ssp.NS,
+    )
+    want = {f"{c.name}.{k}": v for c in system.components for k, v in c.start.items()}
+    assert len(want) == sum(len(c.start) for c in system.components) > 100
+    got = {p.get("name"): ssp._value(p) for p in on_system}
+    assert got == want
+    # read back: the system-level set agrees with the components' (a conflict is an error)
+    comps, _, _ = interop.load_ssp(out)
+    assert {f"{c.name}.{k}": v for c in comps for k, v in c.start.items()} == want
+    text = (out / "SystemStructure.ssd").read_text()
+    key = next(k for k in want if k.startswith("sg1."))
+    bad = re.sub(
+        rf'(<ssv:Parameter name="{re.escape(key)}">\s*<ssv:Real value=")[^"]+',
+        r"\g<1>12345.0",
+        text,
+        count=1,
+    )
+    assert bad != text
+    with pytest.raises(ValueError, match=rf"parameter '{re.escape(key)}' = 12345.0"):
+        ssp.from_ssd(bad)
+
+
+def test_fmpy_ssp_runs_the_export(study, tmp_path):
+    """fmpy.ssp.simulate_ssp (fmpy 0.3) on the export without unconnected inputs.
+
+    With every connector listed, fmpy wires an unconnected input to the source of the input
+    before it (the Network's load_scale gets a DG current: "below its minimum 0").  fmpy
+    applies one parameter set, given at its call: the system-level set, read by
+    interop.fmpy_parameter_set (fmpy's reader leaves SSV values as strings and sets a
+    Boolean "false" true).  fmpy sets every connected input to 0 for the first step (no
+    initialization exchange), so the run starts with a dip that decays.
+    References: libcosim's energized flags (the topology) and our master's load P.
+    """
+    from fmpy.ssp.simulation import simulate_ssp
+
+    scn, system = study
+    packed = export.export_ssp(
+        scn, tmp_path / "se", pack=True, system=system, connectors="connected-inputs"
+    )
+    root = ET.parse(tmp_path / "se" / "SystemStructure.ssd").getroot()
+    net = next(c for c in root.iter(ssp._q("ssd:Component")) if c.get("name") == "net")
+    names = {c.get("name") for c in net.iter(ssp._q("ssd:Connector"))}
+    assert "load_scale" not in names and "I_re[1]" in names and "Vmag[1]" in names
+    pset = interop.fmpy_parameter_set(packed)
+    n_start = sum(len(c.start) for c in system.components)
+    assert pset.name == ssp.PARAMETER_SET and len(pset.parameters) == n_start
+    stop, step = 0.5, scn.step
+    r = simulate_ssp(str(packed), stop_time=stop, step_size=step, parameter_set=pset)
+    assert len(r) == round(stop / step)
+    flags = [("net", f"energized[{k}]") for k in (1, 2, 3)]
+    lc = interop.run_libcosim(tmp_path / "se", stop, step, observe=flags)
+    for c, v in flags:
+        assert set(r[f"{c}.{v}"]) == {bool(lc[f"{c}.{v}"].iloc[-1])}, v
+    comps, conns, _ = interop.load_ssp(tmp_path / "se")
+    ours = interop.run_master(comps, conns, step, stop, record=[("net", "P_load")])
+    assert ours.ok, ours.error
+    p_ours = ours.data["net.P_load"].iloc[-1]
+    assert abs(r["net.P_load"][-1] - p_ours) < 0.01 * p_ours
+    f = r["sup.f_coi"][1:] * F0
+    print(f"\nfmpy: largest |f - 60 Hz| {np.max(np.abs(f - F0)) * 1e3:.1f} mHz (first-step dip)")
+    assert np.all(np.isfinite(f)) and np.max(np.abs(f - F0)) < 0.1
+
+
+def _stated_mhz(note: str, case: int) -> float:
+    m = re.search(rf"up to (?:[0-9.]+ mHz in case \d and )?([0-9.]+) mHz in case {case}", note)
+    assert m, note
+    return float(m.group(1))
+
+
+def test_export_states_what_a_jacobi_importer_gets(exported, tmp_path, capsys):
+    """The SSD's note, ``ssp export --help`` and README name the COI error of a Jacobi
+    importer at the exported step, the step that meets 1 mHz, and the system FMU."""
+    from orchestrator import cli
+
+    out, packed = exported
+    notes = ssp.notes(out)
+    assert ssp.notes(packed) == notes
+    jac = notes["jacobi-importer"]
+    assert "h = 0.5 ms" in jac and "single-event study" in jac
+    assert _stated_mhz(jac, 2) == export.JACOBI_COI_ERROR_MHZ[DEFAULT_STEP][2]
+    best = export.jacobi_step()
+    assert best is not None and max(export.JACOBI_COI_ERROR_MHZ[best].values()) < 1.0
+    assert f"needs h <= {best * 1e6:g} us" in jac
+    assert "project's own master algorithm" in notes["system-fmu"]
+    # at the step that meets the criterion the note says so, with the measured figure
+    ssd = export.export_command(tmp_path / "fine", SINGLE_EVENT, step=best)
+    fine = ssp.notes(ssd)["jacobi-importer"]
+    assert _stated_mhz(fine, 2) < 1.0 and "measured" in fine
+    assert interop.load_ssp(ssd)[2] == best
+    # off the measured steps: interpolated, and said so
+    mid = export.jacobi_error(2.5e-4)
+    assert mid["how"] == "interpolated"
+    assert export.JACOBI_COI_ERROR_MHZ[1e-4][2] < mid[2] < export.JACOBI_COI_ERROR_MHZ[5e-4][2]
+    with pytest.raises(ValueError, match="not on its grid"):
+        export.export_command(tmp_path / "bad", SINGLE_EVENT, step=0.0007)
+    with pytest.raises(SystemExit):
+        cli.main(["ssp", "export", "--help"])
+    text = capsys.readouterr().out
+    assert "--step" in text and f"--step {best:g}" in text and "system FMU" in text
+    readme = (ROOT / "README.md").read_text()
+    assert f"{export.JACOBI_COI_ERROR_MHZ[DEFAULT_STEP][2]:.4g} mHz" in readme
+    assert "--step" in readme and "system FMU" in readme
+
+
+def test_stated_jacobi_error_is_that_of_a_libcosim_run(study, exported):
+    """The error the SSD states for its step, against libcosim running it.
+
+    libcosim (Jacobi, no input extrapolation) on the exported single-event study at the
+    exported 0.5 ms, sampled every 10 ms as it labels its samples, against our master
+    (feedthrough ordering, phasor extrapolation) at 0.5 ms on the same grid.  The stated
+    figure was measured against the 0.1 ms reference of docs/convergence.md, from which the
+    0.5 ms run is at most 0.321 mHz off (case 2, docs/convergence.md): tolerance 0.4 mHz.
+    """
+    scn, _ = study
+    out, _ = exported
+    stated = _stated_mhz(ssp.notes(out)["jacobi-importer"], scn.case)
+    grid = 0.01
+    lc = interop.run_libcosim(
+        out, scn.stop_time, scn.step, interop.read_events(out), sample_every=grid
+    )
+    ref = ffc.simulate(scn.with_changes(decimation=round(grid / scn.step), record=("sup.f_coi",)))
+    assert ref.ok, ref.error
+    assert len(ref.data) == len(lc) == round(scn.stop_time / grid) + 1
+    np.testing.assert_allclose(ref.data.index.to_numpy(), lc.index.to_numpy(), atol=1e-9)
+    err = np.abs(lc["sup.f_coi"].to_numpy() - ref.data["sup.f_coi"].to_numpy()) * F0 * 1e3
+    print(f"\nJacobi importer at {scn.step * 1e3:g} ms: {err.max():.4g} mHz, stated {stated} mHz")
+    assert abs(err.max() - stated) <= 0.4
