@@ -90,7 +90,11 @@ def _run(args: argparse.Namespace) -> int:
 def _ssp_export(args: argparse.Namespace) -> int:
     from orchestrator.studies import export
 
-    print(export.export_command(args.out, args.scenario, pack=args.pack))
+    print(
+        export.export_command(
+            args.out, args.scenario, pack=args.pack, step=args.step, connectors=args.connectors
+        )
+    )
     return 0
 
 
@@ -187,12 +191,30 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("ssp", help="the microgrid as an SSP 1.0 system")
     ssub = sp.add_subparsers(dest="ssp_command", metavar="ACTION")
+    from orchestrator.studies import export
+
     se = ssub.add_parser(
         "export",
         help="write SystemStructure.ssd, the FMUs under resources/ and events.json to OUT",
+        description="Write the microgrid of a scenario as SSP 1.0: OUT/SystemStructure.ssd,\n"
+        "the FMUs under OUT/resources/ and the switch operations in OUT/events.json.",
+        epilog=export.help_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     se.add_argument("out", metavar="OUT")
     se.add_argument("--scenario", metavar="FILE", help="scenario TOML (default: post-fault)")
+    se.add_argument(
+        "--step",
+        type=float,
+        metavar="H",
+        help="communication step written into the SSD [s] (default: the scenario's)",
+    )
+    se.add_argument(
+        "--connectors",
+        choices=("all", "connected-inputs"),
+        default="all",
+        help="list every FMU input and output, or leave unconnected inputs out (fmpy.ssp)",
+    )
     se.add_argument("--pack", action="store_true", help="also write OUT.ssp")
     se.set_defaults(func=_ssp_export)
     sp.set_defaults(func=lambda a: (sp.print_help(), 0)[1])
