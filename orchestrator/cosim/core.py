@@ -657,13 +657,14 @@ def run_compiled(
                     k += 1
         core.set_profile(profile)
         bar = None
+        # the grid's length before start: walking the grid resets the core's step pointer
+        n_steps = len(core.grid()) - 1 if progress else 0
         rc = core.start()
         t_loop = _time.perf_counter()
         if rc == _OK and progress:
             from tqdm import tqdm
 
-            n = len(core.grid()) - 1
-            bar = tqdm(total=n, unit="step", desc="co-simulation", leave=False, disable=None)
+            bar = tqdm(total=n_steps, unit="step", desc="co-simulation", leave=False, disable=None)
         try:
             while rc == _OK:
                 rc, done = core.advance(2000)

@@ -172,3 +172,17 @@ def test_the_core_plans_the_microgrid_as_the_python_engine(ordering, extrapolati
     net_set = lines.index(next(x for x in lines if x.startswith("set net ")))
     net_get = lines.index(next(x for x in lines if x.startswith("get net V_re[1]")))
     assert (net_get > net_set) == (ordering == "feedthrough")
+
+
+def test_the_progress_bar_does_not_change_a_compiled_run():
+    """With the progress bar on (the CLI's default) the compiled run is the same run: the
+    bar's step count is read before the core starts (walking the grid after the start put
+    the core back at t = 0, a doStep of size 0)."""
+    events = [Event(0.0123456, "sg2", "V_im", 0.01)]
+    runs = []
+    for progress in (False, True):
+        m = generators("compiled", LinkModel(delay=2 * H, quantum=H))
+        m.progress = progress
+        runs.append(m.run(0.1, events=events))
+    assert all(r.ok for r in runs), [r.error for r in runs]
+    pd.testing.assert_frame_equal(runs[0].data, runs[1].data, check_exact=True)
