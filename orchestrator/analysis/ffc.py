@@ -165,24 +165,42 @@ def design(
     label: str = "",
     load_model: str = "network",
     p_reduction_error: float = 0.0,
+    model=None,
 ) -> FfcDesignResult:
-    """The FFC filters (28)-(29) of every DG for a load-demand response p(s)."""
+    """The FFC filters (28)-(29) of every DG for a load-demand response p(s).
+
+    ``model``: the network whose DGs get filters (default the test microgrid): its
+    participation factors (:func:`orchestrator.microgrid.builder.supervisor_parameters`)
+    and each DG's own t_g(s) or v_i(s) (the FMU defaults with the unit's overrides).
+    """
     import control
 
     _s_ = _s()
     sg, ig, sup = _params()
+    model = network_model() if model is None else model
+    # the participation factors of this network replace the shipped FMU's (sized for the
+    # test microgrid's 4 SGs and 4 IGs)
+    shared = ("alpha[", "beta[", "gamma[", "M[", "S_rated[")
+    sup = {k: v for k, v in sup.items() if not k.startswith(shared)}
+    sup |= builder.supervisor_parameters(model)
     alpha, beta, gamma = _array(sup, "alpha"), _array(sup, "beta"), _array(sup, "gamma")
     t_l, t_h = sup["T_L"], sup["T_H"]
     p_tf = control.ss2tf(p_of_s) if isinstance(p_of_s, control.StateSpace) else p_of_s
     if not isinstance(p_tf, control.TransferFunction):
         p_tf = control.tf([float(p_of_s)], [1.0])
     roll = 1 / (t_h * _s_ + 1)
-    s_common = p_tf / ((t_l * _s_ + 1) * t_hat(sg, error)) * roll
-    h_common = p_tf / ((t_l * _s_ + 1) * v_hat(ig, error))
-    S = [control.minreal(a * s_common, verbose=False) for a in alpha]
+    sgs = [{**sg, **dict(d.parameters)} for d in model.dgs if d.kind == "synchronous"]
+    igs = [{**ig, **dict(d.parameters)} for d in model.dgs if d.kind != "synchronous"]
+    S = [
+        control.minreal(a * (p_tf / ((t_l * _s_ + 1) * t_hat(p, error)) * roll), verbose=False)
+        for a, p in zip(alpha, sgs, strict=True)
+    ]
     H = [
-        control.minreal((b + t_l * g * _s_ / (t_h * _s_ + 1)) * h_common, verbose=False)
-        for b, g in zip(beta, gamma, strict=True)
+        control.minreal(
+            (b + t_l * g * _s_ / (t_h * _s_ + 1)) * (p_tf / ((t_l * _s_ + 1) * v_hat(p, error))),
+            verbose=False,
+        )
+        for b, g, p in zip(beta, gamma, igs, strict=True)
     ]
     dc = float(np.real(control.dcgain(p_tf)))
     return FfcDesignResult(label, load_model, p_of_s, p_reduction_error, dc, S, H)
@@ -381,19 +399,20 @@ def _design_in(model, before, after, case, load_model, order, error, label) -> F
     if load_model == "network":
         om = operation_model(model, before, after, case=case, label=label)
         p, err = reduced_p(om, order)
-        return design(p, error, label, load_model, err)
+        return design(p, error, label, load_model, err, model=model)
     if load_model == "static":
-        return design(
-            control.tf([static_dpl(model, before, after, case)], [1.0]), error, label, load_model
-        )
-    return design(control.tf([nominal_dpl(model, before, after)], [1.0]), error, label, load_model)
+        dpl = static_dpl(model, before, after, case)
+        return design(control.tf([dpl], [1.0]), error, label, load_model, model=model)
+    dpl = nominal_dpl(model, before, after)
+    return design(control.tf([dpl], [1.0]), error, label, load_model, model=model)
 
 
 def design_for_scenario(scn):
     """The ``ffc_sets(system, k, op)`` callback that
     :func:`orchestrator.microgrid.builder.build` takes: each operation's filters as
-    ``(num, den)`` pairs from :func:`design_coefficients` (cached by content)."""
-    model = network_model()
+    ``(num, den)`` pairs from :func:`design_coefficients` (cached by content), on the
+    scenario's network (:func:`orchestrator.microgrid.builder.microgrid_of`)."""
+    model = builder.microgrid_of(scn)
     start = builder.start_topology(model, scn.start_topology)
     states = operation_states(model, start, scn.operations)
 

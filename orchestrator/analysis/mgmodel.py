@@ -286,8 +286,8 @@ def operation_model(
     coi /= m_total
     # the Norton admittances of the SGs as the Network sees them (the FMU's own G_N, B_N)
     d_dg = np.zeros((n_v, n_v))
-    for k, (_, kind, start) in enumerate(units):
-        g, b = microgrid._norton(kind, start["S_rated"])
+    for k, (_, kind, _start) in enumerate(units):
+        g, b = microgrid._norton(kind, model.dgs[k], model.s_base_mva)
         n = pos[model.dgs[k].node]
         d_dg[2 * n : 2 * n + 2, 2 * n : 2 * n + 2] += to_real(np.array([[complex(g, b)]]))
     # the DG linearization's D block (d I_N / dV) must be zero: Norton current from states only
@@ -365,20 +365,22 @@ def operation_model(
 def droop_shares(model, case: int = 2) -> np.ndarray:
     """Each DG's share of a steady load change with the SFC open: its PFC droop gain.
 
-    SG g: r_g / m, IG i: r_i / n (r = S_rated / S_base), normalized; the inertia emulation
-    K s / (T_f s + 1) has no steady-state gain.
+    SG g: r_g / m_g, IG i: r_i / n_i (r = S_rated / S_base), normalized; m_g and n_i are
+    the FMU defaults, then the unit's own overrides (``DG.parameters``), then the case's;
+    the inertia emulation K s / (T_f s + 1) has no steady-state gain.
     """
-    m = (
-        microgrid.CASE_PARAMETERS[case]
-        .get("SynchronousGenerator", {})
-        .get("m", fmus.start_values("SynchronousGenerator")["m"])
-    )
-    n = (
-        microgrid.CASE_PARAMETERS[case]
-        .get("InverterGenerator", {})
-        .get("n", fmus.start_values("InverterGenerator")["n"])
-    )
-    g = np.array([(1 / m if d.kind == "synchronous" else 1 / n) * d.s_rated_mva for d in model.dgs])
+    gains = []
+    for d in model.dgs:
+        kind, name = (
+            ("SynchronousGenerator", "m") if d.kind == "synchronous" else ("InverterGenerator", "n")
+        )
+        value = (
+            microgrid.CASE_PARAMETERS[case]
+            .get(kind, {})
+            .get(name, dict(d.parameters).get(name, fmus.start_values(kind)[name]))
+        )
+        gains.append(d.s_rated_mva / value)
+    g = np.array(gains)
     return g / g.sum()
 
 

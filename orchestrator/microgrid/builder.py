@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.cosim import fmus, timeline
+from orchestrator.cosim import fmubuild, fmus, timeline
 from orchestrator.cosim.cache import ContentCache, file_digest, source_digest, versions
 from orchestrator.cosim.delays import LinkModel
 from orchestrator.cosim.master import (
@@ -43,7 +43,17 @@ from orchestrator.cosim.master import (
 from orchestrator.microgrid import network
 from orchestrator.microgrid.scenario import Scenario, ScenarioError
 
-__all__ = ["System", "build", "run", "CASE_PARAMETERS", "DEFAULT_RECORD", "start_topology"]
+__all__ = [
+    "System",
+    "build",
+    "run",
+    "CASE_PARAMETERS",
+    "DEFAULT_RECORD",
+    "start_topology",
+    "microgrid_of",
+    "unit_fmu",
+    "supervisor_parameters",
+]
 
 #: Settings of the test microgrid that are not Table II defaults of the FMUs.  The IGs run
 #: with constant reactive power (PQ mode) and the SGs' AVRs hold the voltages: with integral
@@ -179,6 +189,99 @@ def test_microgrid() -> network.NetworkModel:
 test_microgrid.__test__ = False  # not a pytest test
 
 
+def microgrid_of(scn: Scenario) -> network.NetworkModel:
+    """The network model a scenario runs on: its ``microgrid`` file, or the test microgrid.
+
+    A microgrid file is read once per process and content (file bytes and modification time
+    are its key), so the runs of a sweep share one model.
+
+    Raises
+    ------
+    ScenarioError
+        For a microgrid file the FMUs cannot represent (the message names the element).
+    """
+    if not scn.microgrid:
+        return test_microgrid()
+    path = Path(scn.microgrid)
+    try:
+        stat = path.stat()
+    except OSError as exc:
+        raise ScenarioError(f"microgrid = {scn.microgrid!r}: {exc.strerror}") from exc
+    return _feeder_model(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+
+
+@cache
+def _feeder_model(path: str, _mtime_ns: int, _size: int) -> network.NetworkModel:
+    from orchestrator.microgrid import feeder
+
+    try:
+        return feeder.load(path).model
+    except feeder.FeederError as exc:
+        raise ScenarioError(str(exc)) from exc
+
+
+def unit_fmu(model: network.NetworkModel, kind: str) -> Path:
+    """The FMU of ``kind`` for a network: the shipped one for the test microgrid; for another
+    feeder, the Network with its sizes and resource file and the Supervisor with its numbers
+    of SGs and IGs, compiled from the bundled sources once and cached by content
+    (:mod:`orchestrator.cosim.fmubuild`)."""
+    if model == test_microgrid() or kind in ("SynchronousGenerator", "InverterGenerator"):
+        return fmus.fmu_path(kind)
+    n_sg = sum(d.kind == "synchronous" for d in model.dgs)
+    n_ig = len(model.dgs) - n_sg
+    if kind == "Supervisor":
+        if n_sg == 0 or n_ig == 0:
+            raise ScenarioError(
+                f"{model.name}: {n_sg} SGs and {n_ig} IGs; the Supervisor FMU needs at least "
+                "one of each (an SG holds the voltage and the COI, an IG takes the T_H share)"
+            )
+        return fmubuild.build_variant("Supervisor", {"G": n_sg, "I": n_ig})
+    if kind == "Network":
+        dims = {
+            "N_NODE": len(model.nodes),
+            "N_SW": max(1, len(model.switches)),
+            "N_DG": len(model.dgs),
+            "N_AREA": len(model.areas),
+            "N_PV": max(1, len(model.pv)),
+        }
+        if not model.switches or not model.pv:
+            raise ScenarioError(
+                f"{model.name}: {len(model.switches)} switches and {len(model.pv)} PV sites; "
+                "the Network FMU needs at least one of each"
+            )
+        res = {"network.txt": network.format_resource(model).encode()}
+        return fmubuild.build_variant("Network", dims, res)
+    raise ValueError(f"unknown FMU kind {kind!r}")
+
+
+def supervisor_parameters(model: network.NetworkModel) -> dict[str, float]:
+    """The Supervisor's participation factors and COI weights for a network.
+
+    The test microgrid keeps Table II's (the shipped FMU's start values: alpha_g = 0.15,
+    beta_i = 0.10, gamma_i = 0.30/0.30/0.20/0.20, M_g = 2 s); another feeder shares the SFC
+    by rating (alpha_g = S_g / S_DG, beta_i = S_i / S_DG over all DGs; gamma_i = S_i / S_IG
+    over the IGs) and weighs the COI with each SG's own M.  Every SG's ``S_rated`` is set.
+    """
+    sgs = [d for d in model.dgs if d.kind == "synchronous"]
+    igs = [d for d in model.dgs if d.kind != "synchronous"]
+    out = {_indexed("S_rated", g): d.s_rated_mva for g, d in enumerate(sgs, start=1)}
+    if model == test_microgrid():
+        table = fmus.start_values("Supervisor")
+        for name in ("alpha", "beta", "gamma", "M"):
+            out |= {k: v for k, v in table.items() if k.startswith(name + "[")}
+        return out
+    total = sum(d.s_rated_mva for d in model.dgs)
+    s_ig = sum(d.s_rated_mva for d in igs)
+    m_default = fmus.start_values("SynchronousGenerator")["M"]
+    for g, d in enumerate(sgs, start=1):
+        out[_indexed("alpha", g)] = d.s_rated_mva / total
+        out[_indexed("M", g)] = dict(d.parameters).get("M", m_default)
+    for i, d in enumerate(igs, start=1):
+        out[_indexed("beta", i)] = d.s_rated_mva / total
+        out[_indexed("gamma", i)] = d.s_rated_mva / s_ig
+    return out
+
+
 def start_topology(model: network.NetworkModel, ops: tuple[str, ...]) -> tuple[bool, ...]:
     """Switch states after the faults with the named switches toggled in order."""
     names = [s.name for s in model.switches]
@@ -191,23 +294,25 @@ def start_topology(model: network.NetworkModel, ops: tuple[str, ...]) -> tuple[b
     return tuple(state)
 
 
-def _norton(kind: str, s_rated: float) -> tuple[float, float]:
-    """G_N, B_N of a DG FMU with rating ``s_rated``, read from the FMU after initialization
-    (cached by the FMU file's content and the rating)."""
+def _norton(kind: str, dg: network.DG, s_base: float) -> tuple[float, float]:
+    """G_N, B_N (pu on ``s_base``) of a DG, read from its FMU after initialization with the
+    unit's rating, the system base and its parameter overrides (cached by the FMU file's
+    content and those values)."""
     path = fmus.fmu_path(kind)
+    params = {"S_rated": float(dg.s_rated_mva), "S_base": float(s_base), **dict(dg.parameters)}
     g, b = _NORTON_CACHE.get_or_compute(
-        _norton_key(kind, s_rated), lambda: _read_norton(path, float(s_rated))
+        _norton_key(kind, params), lambda: _read_norton(path, params)
     )
     return g, b
 
 
-def _norton_key(kind: str, s_rated: float) -> tuple:
-    """The FMU file (binaries and GUID), the rating and the code."""
+def _norton_key(kind: str, params: dict) -> tuple:
+    """The FMU file (binaries and GUID), the parameters set and the code."""
     path = fmus.fmu_path(kind)
-    return ("norton", _code_version(), file_digest(path), kind, float(s_rated))
+    return ("norton", _code_version(), file_digest(path), kind, sorted(params.items()))
 
 
-def _read_norton(path: Path, s_rated: float) -> list[float]:
+def _read_norton(path: Path, params: dict) -> list[float]:
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
@@ -222,7 +327,10 @@ def _read_norton(path: Path, s_rated: float) -> list[float]:
     )
     fmu.instantiate()
     try:
-        fmu.setReal([vr["S_rated"]], [s_rated])
+        # at no load: the FMU defaults' P0, Q0 are the test microgrid's and may not fit
+        # another rating (G_N, B_N do not depend on the operating point)
+        values = {"P0": 0.0, "Q0": 0.0, **params}
+        fmu.setReal([vr[k] for k in values], list(values.values()))
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
         g, b = fmu.getReal([vr["G_N"], vr["B_N"]])
@@ -247,7 +355,10 @@ def dg_units(model: network.NetworkModel, pf: network.PowerFlowResult, case: int
 
     Names are ``sg1..sgG`` and ``ig1..igI`` in ``model.dgs`` order; the start values put
     each unit in equilibrium at the power flow (P0, Q0, V0, theta0, and the matching
-    terminal voltage inputs) with the case's parameters (Table IV).
+    terminal voltage inputs) at the network's frequency ``f0`` (and, for an IG, its voltage
+    base ``V_base``, to which its filter R_f, L_f are referred), with the unit's own
+    parameter overrides (``DG.parameters``, from a microgrid file) and then the case's
+    parameters (Table IV).
     """
     idx = model.node_index()
     out = []
@@ -271,7 +382,10 @@ def dg_units(model: network.NetworkModel, pf: network.PowerFlowResult, case: int
             "theta0": float(np.angle(v)),
             "V_re": float(v.real),
             "V_im": float(v.imag),
+            "f0": model.f_hz,
+            **({"V_base": model.v_base_kv} if kind == "InverterGenerator" else {}),
             **MICROGRID_PARAMETERS.get(kind, {}),
+            **dict(dg.parameters),
             **CASE_PARAMETERS[case].get(kind, {}),
         }
         out.append((name, kind, start))
@@ -319,7 +433,7 @@ def build(scn: Scenario, ffc_sets=None) -> System:
     -------
     System
     """
-    model = test_microgrid()
+    model = microgrid_of(scn)
     states = start_topology(model, scn.start_topology)
     pf = operating_point(model, states)
     timeline.mark("operating point")
@@ -332,8 +446,8 @@ def build(scn: Scenario, ffc_sets=None) -> System:
     for k, (name, kind, start) in enumerate(dg_units(model, pf, scn.case)):
         dg = model.dgs[k]
         (sg if kind == "SynchronousGenerator" else ig).append(name)
-        comps.append(Component(name, fmus.fmu_path(kind), start))
-        g, b = _norton(kind, dg.s_rated_mva)
+        comps.append(Component(name, unit_fmu(model, kind), start))
+        g, b = _norton(kind, dg, model.s_base_mva)
         g_n.append(g)
         b_n.append(b)
         for part in ("re", "im"):
@@ -348,17 +462,18 @@ def build(scn: Scenario, ffc_sets=None) -> System:
         net_start[_indexed("I_im", k + 1)] = float(i_n[k].imag)
     for s, closed in enumerate(states):
         net_start[_indexed("sw", s + 1)] = bool(closed)
-    comps.append(Component("net", fmus.fmu_path("Network"), net_start))
+    for k, site in enumerate(model.pv):
+        if site.p_nom:
+            net_start[_indexed("P_pv", k + 1)] = site.p_nom
+    comps.append(Component("net", unit_fmu(model, "Network"), net_start))
 
-    sup_start: dict = dict(case.get("Supervisor", {}))
+    sup_start: dict = {**supervisor_parameters(model), **case.get("Supervisor", {})}
     for g, name in enumerate(sg, start=1):
-        dg = [d for d in model.dgs if d.kind == "synchronous"][g - 1]
-        sup_start[_indexed("S_rated", g)] = dg.s_rated_mva
         conns.append(Connection(name, "omega", "sup", _indexed("omega", g)))
         conns.append(Connection("sup", _indexed("dFR_sg", g), name, "dFR"))
     for i, name in enumerate(ig, start=1):
         conns.append(Connection("sup", _indexed("dFR_ig", i), name, "dFR"))
-    comps.append(Component("sup", fmus.fmu_path("Supervisor"), sup_start))
+    comps.append(Component("sup", unit_fmu(model, "Supervisor"), sup_start))
 
     # switch operations: exact-time Boolean events on the Network
     names = [s.name for s in model.switches]
@@ -411,7 +526,8 @@ def _ffc_deliveries(scn: Scenario, system: System, ffc_sets) -> list[Event]:
         delay=link.delay, jitter=link.jitter, loss=link.loss, seed=link.seed, quantum=scn.step
     )
     rng = np.random.default_rng(link.seed)
-    n_op = sup.sizes()["NOP"]
+    size = sup.sizes(next(c.fmu for c in system.components if c.name == "sup"))
+    n_op = size["NOP"]
     events: list[Event] = []
     op_no = 0
     for k, op in enumerate(scn.operations):
@@ -426,7 +542,9 @@ def _ffc_deliveries(scn: Scenario, system: System, ffc_sets) -> list[Event]:
         arrival = model.arrive(op.time, extra)
         items = [
             Event(arrival, "sup", values, None)
-            for _kind, values in sup.delivery_steps(slot, op_no, sg_f, ig_f)
+            for _kind, values in sup.delivery_steps(
+                slot, op_no, sg_f, ig_f, n_sg=size["G"], n_ig=size["I"], nc=size["NC"]
+            )
         ]
         items.append(Event(arrival, "sup", f"nr[{slot}]", 1.0))
         system.deliveries.append(Delivery(model, op.time, extra, items))
@@ -468,10 +586,11 @@ def _disturbance_signals(scn: Scenario, model: network.NetworkModel) -> list[Sig
     return out
 
 
-def rotating_inputs(system: System, f0: float = 60.0) -> list[RotatingInput]:
-    """Every DG's terminal voltage turns with the COI frequency deviation within a step."""
+def rotating_inputs(system: System) -> list[RotatingInput]:
+    """Every DG's terminal voltage turns with the COI frequency deviation within a step (at
+    the network's nominal frequency)."""
     return [
-        RotatingInput(name, "V_re", "V_im", ("sup", "df"), 2 * np.pi * f0)
+        RotatingInput(name, "V_re", "V_im", ("sup", "df"), 2 * np.pi * system.model.f_hz)
         for name in system.sg + system.ig
     ]
 

@@ -65,7 +65,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -98,23 +98,18 @@ class FeederError(ValueError):
 
 @dataclass
 class Microgrid:
-    """A feeder as the microgrid: the network model and what the builder needs beside it.
+    """A feeder as the microgrid.
 
     Attributes
     ----------
     model : NetworkModel
-        What the Network FMU reads (resource file).
-    dg_parameters : dict
-        DG name -> FMU parameter overrides from the microgrid file.
-    p_pv : list of float
-        Injection of each PV site (``model.pv`` order), system pu, the start of ``P_pv``.
+        What the Network FMU reads (its resource file), with each DG's parameter overrides
+        (``DG.parameters``) and each PV site's injection (``PVSite.p_nom``).
     source : str
         Where the network came from (file or pandapower function), for reports.
     """
 
     model: NetworkModel
-    dg_parameters: dict[str, dict[str, float]] = field(default_factory=dict)
-    p_pv: list[float] = field(default_factory=list)
     source: str = ""
 
 
@@ -314,8 +309,8 @@ def from_pandapower(net, doc: dict, where: str = "microgrid") -> Microgrid:
             raise _err(f"{w}.parameters", "must be a table of numbers")
         if name in dg_params:
             raise _err(f"{w}.name", f"{name!r} is used twice")
-        dgs.append(DG(name, f"b{bus}", kind, float(s)))
         dg_params[name] = {str(a): float(v) for a, v in params.items()}
+        dgs.append(DG(name, f"b{bus}", kind, float(s), tuple(sorted(dg_params[name].items()))))
     if not dgs:
         raise _err(where, "no [[dg]]: a microgrid needs at least one DG")
     dg_buses = {int(d.node[1:]) for d in dgs}
@@ -459,7 +454,7 @@ def from_pandapower(net, doc: dict, where: str = "microgrid") -> Microgrid:
             zp_ = (pz / p, pi_ / p, 1 - (pz + pi_) / p) if p else (0.0, 0.0, 1.0)
             zq_ = (qz / q, qi / q, 1 - (qz + qi) / q) if q else (0.0, 0.0, 1.0)
         nodes.append(Node(f"b{bus}", p, q, zp_, zq_))
-    pv, p_pv = [], []
+    pv = []
     for sg, row in net.sgen[net.sgen["in_service"]].iterrows():
         bus = int(row.bus)
         if bus not in keep or bus in dg_buses:
@@ -468,8 +463,7 @@ def from_pandapower(net, doc: dict, where: str = "microgrid") -> Microgrid:
             raise FeederError(
                 f"sgen {sg} ({row['name']}): reactive power; PV sites run at unity pf"
             )
-        pv.append(PVSite(f"PV{sg}", f"b{bus}"))
-        p_pv.append(float(row.p_mw) * float(row.scaling) / s_base)
+        pv.append(PVSite(f"PV{sg}", f"b{bus}", float(row.p_mw) * float(row.scaling) / s_base))
 
     # load areas
     areas: list[LoadArea] = []
@@ -511,7 +505,7 @@ def from_pandapower(net, doc: dict, where: str = "microgrid") -> Microgrid:
         pv=pv,
     )
     _check_reach(model, net)
-    return Microgrid(model, dg_params, p_pv)
+    return Microgrid(model)
 
 
 def _check_reach(model: NetworkModel, net) -> None:

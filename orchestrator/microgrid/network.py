@@ -209,6 +209,9 @@ class DG:
     node: str
     kind: str
     s_rated_mva: float
+    #: FMU parameter overrides (name, value) of this unit, e.g. from a microgrid file; not
+    #: network data, so the resource file does not carry them
+    parameters: tuple[tuple[str, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -222,10 +225,16 @@ class LoadArea:
 
 @dataclass(frozen=True)
 class PVSite:
-    """A PV injection point (unity power factor)."""
+    """A PV injection point (unity power factor).
+
+    ``p_nom``: its steady injection (system pu), the start of the Network's ``P_pv`` input
+    and part of the operating point (0 for the test microgrid, whose PV runs only as a
+    disturbance profile); not in the resource file (the FMU takes P_pv as an input).
+    """
 
     name: str
     node: str
+    p_nom: float = 0.0
 
 
 @dataclass
@@ -1356,6 +1365,25 @@ def admittance_matrix(model: NetworkModel, closed) -> np.ndarray:
     return y
 
 
+def admittance_matrix_sparse(model: NetworkModel, closed):
+    """:func:`admittance_matrix` as a scipy CSR matrix (its size grows with the branches)."""
+    from scipy.sparse import csr_matrix
+
+    idx = model.node_index()
+    rows, cols, vals = [], [], []
+    for b, c in zip(model.branches, _closed_branches(model, closed), strict=True):
+        if not c:
+            continue
+        i, j = idx[b.from_node], idx[b.to_node]
+        ys = 1.0 / complex(b.r, b.x)
+        ysh = 0.5j * b.b
+        rows += [i, j, i, j]
+        cols += [i, j, j, i]
+        vals += [ys + ysh, ys + ysh, -ys, -ys]
+    n = len(model.nodes)
+    return csr_matrix((np.array(vals, dtype=complex), (rows, cols)), shape=(n, n))
+
+
 def load_current(model: NetworkModel, v: np.ndarray, scale: float = 1.0) -> np.ndarray:
     """ZIP load currents as injections (negative of consumption), per node."""
     out = np.zeros(len(model.nodes), dtype=complex)
@@ -1398,11 +1426,13 @@ def shared_power_flow(
 ) -> PowerFlowResult:
     """Islanded power flow in which the DGs share active AND reactive power by rating.
 
-    One Newton solve (analytic Jacobian, flat start) of the island of the first DG:
+    One sparse Newton solve (analytic Jacobian, flat start; the cost grows about linearly
+    with the nodes of a feeder) of the island of the first DG:
     unknowns the node voltages (real and imaginary parts) and the total DG output
     P + jQ; equations the complex power balance of every node of the island (ZIP loads,
     ``P(V) = p0 (zp |V|^2 + ip |V| + pp)``, lines with charging, DG k injecting
-    ``w_k (P + jQ)`` with ``w_k = S_rated,k / sum S_rated``) and the reference
+    ``w_k (P + jQ)`` with ``w_k = S_rated,k / sum S_rated``, PV sites injecting their
+    ``p_nom`` at unity power factor) and the reference
     ``V = v_ref + 0j`` at the first DG's node.  A conventional power flow (pandapower with
     distributed slack) shares only P and holds every DG's |V|; here each DG's |V| is what
     makes its Q its share, which is the operating point the DGs' AVRs then hold.
@@ -1425,8 +1455,8 @@ def shared_power_flow(
     -------
     PowerFlowResult
         Voltages 0 (and DG outputs 0) outside the first DG's island; ``p_dg``, ``q_dg``
-        from the solved voltages (``S = V conj(Y V) + S_load`` at each DG node, split by
-        rating between DGs on one node); ``p_pv`` = 0 (no PV injection).
+        from the solved voltages (``S = V conj(Y V) + S_load - P_pv`` at each DG node, split
+        by rating between DGs on one node); ``p_pv`` the PV injection of the island.
 
     Raises
     ------
@@ -1450,8 +1480,11 @@ def shared_power_flow(
     sel = np.flatnonzero(labels == labels[ref_node])
     pos = {int(k): i for i, k in enumerate(sel)}
     n = len(sel)
-    y = admittance_matrix(model, closed)[np.ix_(sel, sel)]
-    yc = np.conj(y)
+    from scipy import sparse
+    from scipy.sparse.linalg import spsolve
+
+    y = admittance_matrix_sparse(model, closed)[sel][:, sel].tocsr()
+    yc = y.conj()
     nodes = [model.nodes[k] for k in sel]
     p0 = load_scale * np.array([nd.p0 for nd in nodes])
     q0 = load_scale * np.array([nd.q0 for nd in nodes])
@@ -1464,6 +1497,17 @@ def shared_power_flow(
     for k, w in zip(live, w_dg, strict=True):
         gw[pos[int(idx[model.dgs[k].node])]] += w
     r = pos[int(ref_node)]
+    p_inj = np.zeros(n)
+    for site in model.pv:
+        if int(idx[site.node]) in pos:
+            p_inj[pos[int(idx[site.node])]] += site.p_nom
+
+    def diag(x):
+        return sparse.diags(x, format="csr")
+
+    col_p = sparse.csr_matrix(-gw.reshape(-1, 1))
+    zero = sparse.csr_matrix((n, 1))
+    ref = sparse.csr_matrix(([1.0, 1.0], ([0, 1], [r, n + r])), shape=(2, 2 * n + 2))
 
     def loads(m):
         s = p0 * (zp * m * m + ip * m + pp) + 1j * q0 * (zq * m * m + iq * m + pq)
@@ -1477,26 +1521,30 @@ def shared_power_flow(
         cur = y @ v
         m = np.abs(v)
         s_l, ds_l = loads(m)
-        res = v * np.conj(cur) + s_l - gw * complex(x[2 * n], x[2 * n + 1])
+        res = v * np.conj(cur) + s_l - p_inj - gw * complex(x[2 * n], x[2 * n + 1])
         f = np.concatenate([res.real, res.imag, [x[r] - v_ref, x[n + r]]])
         mismatch = float(np.max(np.abs(f))) if np.all(np.isfinite(f)) else math.inf
         if mismatch < tol:
             break
         if not math.isfinite(mismatch) or np.any(m == 0):
             break
-        d_e = np.diag(np.conj(cur)) + v[:, None] * yc + np.diag(ds_l * x[:n] / m)
-        d_f = 1j * np.diag(np.conj(cur)) - 1j * v[:, None] * yc + np.diag(ds_l * x[n : 2 * n] / m)
-        jac = np.zeros((2 * n + 2, 2 * n + 2))
-        jac[:n, :n], jac[n : 2 * n, :n] = d_e.real, d_e.imag
-        jac[:n, n : 2 * n], jac[n : 2 * n, n : 2 * n] = d_f.real, d_f.imag
-        jac[:n, 2 * n], jac[:n, 2 * n + 1] = -gw, 0.0
-        jac[n : 2 * n, 2 * n + 1] = -gw
-        jac[2 * n, r] = 1.0
-        jac[2 * n + 1, n + r] = 1.0
-        try:
-            x = x - np.linalg.solve(jac, f)
-        except np.linalg.LinAlgError:
+        vyc = diag(v) @ yc
+        d_e = diag(np.conj(cur)) + vyc + diag(ds_l * x[:n] / m)
+        d_f = 1j * diag(np.conj(cur)) - 1j * vyc + diag(ds_l * x[n : 2 * n] / m)
+        jac = sparse.vstack(
+            [
+                sparse.hstack([d_e.real, d_f.real, col_p, zero]),
+                sparse.hstack([d_e.imag, d_f.imag, zero, col_p]),
+                ref,
+            ],
+            format="csc",
+        )
+        with warnings.catch_warnings():  # a singular Jacobian: SuperLU warns and gives nan
+            warnings.simplefilter("ignore")
+            dx = spsolve(jac, f)
+        if not np.all(np.isfinite(dx)):
             break
+        x = x - dx
     if not mismatch < tol:
         raise RuntimeError(
             f"power flow did not converge in {max_iter} Newton iterations: largest "
@@ -1504,7 +1552,7 @@ def shared_power_flow(
         )
     v_all = np.zeros(len(model.nodes), dtype=complex)
     v_all[sel] = v
-    s_gen = v * np.conj(cur) + s_l  # generation at each node of the island
+    s_gen = v * np.conj(cur) + s_l - p_inj  # DG generation at each node of the island
     p_dg = np.zeros(len(model.dgs))
     q_dg = np.zeros(len(model.dgs))
     for k, w in zip(live, w_dg, strict=True):
@@ -1527,5 +1575,5 @@ def shared_power_flow(
         p_load=float(s_l.real.sum()),
         q_load=float(s_l.imag.sum()),
         p_loss=float(loss),
-        p_pv=0.0,
+        p_pv=float(p_inj.sum()),
     )

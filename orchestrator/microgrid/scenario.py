@@ -205,6 +205,9 @@ class Scenario:
     record: tuple[str, ...] = ()  # "component.variable"; empty: the default set
     extrapolation: str = "phasor"  # "phasor": DG voltages turn with the COI frequency in a step
     engine: str = "compiled"  # "compiled" (the C core) or "python" (the reference loop)
+    #: a microgrid file (orchestrator.microgrid.feeder), absolute once loaded from a file
+    #: (relative paths are to the scenario file); empty: the IEEE 37-node test microgrid
+    microgrid: str = ""
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Scenario:
@@ -253,6 +256,9 @@ class Scenario:
         engine = data.get("engine", "compiled")
         if engine not in ("compiled", "python"):
             raise ScenarioError(f"engine = {engine!r} must be 'compiled' or 'python'")
+        microgrid = data.get("microgrid", "")
+        if not isinstance(microgrid, str):
+            raise ScenarioError(f"microgrid = {microgrid!r} must be the path of a microgrid file")
         record = data.get("record", [])
         if not all(isinstance(x, str) and "." in x for x in record):
             raise ScenarioError(f"record = {record!r} must list 'component.variable' names")
@@ -272,6 +278,7 @@ class Scenario:
             record=tuple(record),
             extrapolation=extrapolation,
             engine=engine,
+            microgrid=microgrid,
         )
 
     def with_changes(self, **changes) -> Scenario:
@@ -307,6 +314,8 @@ def load(path: str | Path) -> Scenario:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from exc
+    if isinstance(data.get("microgrid"), str) and data["microgrid"]:
+        data["microgrid"] = str((path.parent / data["microgrid"]).resolve())
     try:
         return Scenario.from_dict(data)
     except ScenarioError as exc:

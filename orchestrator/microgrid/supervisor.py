@@ -45,8 +45,11 @@ _DG = {"sg": ("S_num", "S_den", "G"), "ig": ("H_num", "H_den", "I")}
 
 
 @cache
-def sizes() -> dict[str, int]:
+def sizes(fmu=None) -> dict[str, int]:
     """Structural sizes of the built Supervisor FMU, read from its variable names.
+
+    ``fmu``: the path of another build (one sized for another feeder); default the
+    shipped FMU.
 
     Returns
     -------
@@ -60,7 +63,7 @@ def sizes() -> dict[str, int]:
     """
     from fmpy import read_model_description
 
-    md = read_model_description(str(fmus.fmu_path("Supervisor")))
+    md = read_model_description(str(fmus.fmu_path("Supervisor") if fmu is None else fmu))
     names = [v.name for v in md.modelVariables]
 
     def largest(pattern: str) -> tuple[int, ...]:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from orchestrator.analysis import ffc
 from orchestrator.cosim.master import Result
-from orchestrator.microgrid import metrics, scenario
+from orchestrator.microgrid import builder, metrics, scenario
 from orchestrator.studies import plots
 
 __all__ = ["run_scenario"]
@@ -32,7 +32,8 @@ def run_scenario(path_or_scn, out: str | Path, progress: bool = True) -> Result:
     result = ffc.simulate(scn, out=out, progress=progress)
     result.data.to_csv(out / "results.csv")
     ops = [op.time for op in scn.operations]
-    m = metrics.compute(result.data, operations=ops) if len(result.data) > 1 else {}
+    f0 = builder.microgrid_of(scn).f_hz
+    m = metrics.compute(result.data, f0=f0, operations=ops) if len(result.data) > 1 else {}
     summary = {
         "scenario": scn.name,
         "case": scn.case,

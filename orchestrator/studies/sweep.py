@@ -657,6 +657,7 @@ def run_one(task: dict) -> dict:
         and times: ``host``, ``pid`` and ``worker`` that ran it, ``rss_mb`` (the process's
         resident memory after the run) and ``end_time`` (seconds since the epoch).
     """
+    from orchestrator.microgrid import builder
     from orchestrator.microgrid import metrics as _metrics
 
     t0, cpu0 = time.perf_counter(), time.process_time()
@@ -685,7 +686,8 @@ def run_one(task: dict) -> dict:
             record["error"] = {"type": type(err).__name__, "message": str(err), **info}
         else:
             ops = [op.time for op in scn.operations]
-            m = _metrics.compute(result.data, operations=ops)
+            f0 = builder.microgrid_of(scn).f_hz
+            m = _metrics.compute(result.data, f0=f0, operations=ops)
             record["metrics"] = {k: float(m[k]) for k in m}
             record["status"] = "ok"
     except Exception as exc:  # a failing run is recorded, never raised

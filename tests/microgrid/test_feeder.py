@@ -75,7 +75,7 @@ def test_loads_and_lines_are_pandapower_s_own(cigre_net, microgrids):
     assert br.b / z_base == pytest.approx(b_siemens, rel=1e-12)
     # PV: the static generators not replaced by a DG (WKA 7 is replaced by IG1)
     assert len(m.pv) == 8
-    assert sum(microgrids["cigre_mv"].p_pv) * m.s_base_mva == pytest.approx(0.21)
+    assert sum(pv.p_nom for pv in m.pv) * m.s_base_mva == pytest.approx(0.21)
 
 
 def test_resource_file_round_trips(microgrids):
@@ -243,3 +243,110 @@ def test_variant_build_is_cached_by_content(tmp_path, monkeypatch):
         fmubuild.build_variant("Network", {"N_X": 3}, res)
     with pytest.raises(fmubuild.BuildError, match="N_NODE = 0 must be an integer >= 1"):
         fmubuild.build_variant("Network", {**dims, "N_NODE": 0}, res)
+
+
+# ------------------------------------------------------------------ against pandapower
+
+SCENARIOS = {
+    "cigre_mv": ROOT / "scenarios" / "feeders" / "cigre_mv_restoration.toml",
+    "mv_oberrhein": ROOT / "scenarios" / "feeders" / "mv_oberrhein_restoration.toml",
+}
+
+
+def _topologies(name):
+    from orchestrator.analysis import ffc
+    from orchestrator.microgrid import builder, scenario
+
+    scn = scenario.load(SCENARIOS[name])
+    model = builder.microgrid_of(scn)
+    start = builder.start_topology(model, scn.start_topology)
+    states = [start] + [a for _, a in ffc.operation_states(model, start, scn.operations)]
+    return scn, model, states
+
+
+def _network_steady_state(model, states):
+    """The Network FMU of the feeder, given the DG Norton sources of the shared power flow
+    of a topology: its node voltages (pu)."""
+    from fmi_driver import OK, Driver
+
+    from orchestrator.microgrid import builder
+
+    path = builder.unit_fmu(model, "Network")
+    pf = builder.operating_point(model, states)
+    g, b = nw.default_norton_admittances(model)
+    i_n = nw.norton_currents(model, pf, g, b)
+    start = {f"G_N[{k + 1}]": float(g[k]) for k in range(len(model.dgs))}
+    start |= {f"B_N[{k + 1}]": float(b[k]) for k in range(len(model.dgs))}
+    start |= {f"I_re[{k + 1}]": float(i_n[k].real) for k in range(len(model.dgs))}
+    start |= {f"I_im[{k + 1}]": float(i_n[k].imag) for k in range(len(model.dgs))}
+    start |= {f"P_pv[{k + 1}]": site.p_nom for k, site in enumerate(model.pv)}
+    start |= {f"sw[{k + 1}]": bool(c) for k, c in enumerate(states)}
+    d = Driver(path, "CS")
+    try:
+        assert d.ok, d.messages
+        assert d.init(start) == OK, d.last_error()
+        vmag = np.array([d.get(f"Vmag[{k + 1}]") for k in range(len(model.nodes))])
+    finally:
+        d.free()
+    return vmag, pf
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_network_fmu_matches_pandapower_on_every_topology(name):
+    """The Network FMU built for the feeder against pandapower's power flow of the same
+    topology, the DGs holding the |V| and P of the shared power flow (max |dV| <= 1e-6)."""
+    scn, model, states = _topologies(name)
+    worst = 0.0
+    for closed in states:
+        vmag, pf = _network_steady_state(model, closed)
+        setpoints = {
+            d.name: (float(pf.p_dg[k]), float(abs(pf.v[model.node_index()[d.node]])))
+            for k, d in enumerate(model.dgs)
+        }
+        net = nw.to_pandapower(model, closed, setpoints, p_pv=[s.p_nom for s in model.pv])
+        # pandapower's mismatch tolerance is in MVA: 1e-9 pu of this feeder's base
+        ref = nw.solve_pandapower(model, net, False, tolerance_mva=1e-9 * model.s_base_mva)
+        dv = float(np.max(np.abs(vmag - np.abs(ref.v))))
+        worst = max(worst, dv)
+        assert dv <= 1e-6, f"{name}: topology {closed}: max |dV| = {dv:.3g} pu"
+    print(f"{name}: {len(states)} topologies, max |dV| FMU vs pandapower {worst:.3g} pu")
+
+
+# ------------------------------------------------------------------ co-simulation
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_flat_run_stays_flat(name):
+    """No operation for 20 s: the COI frequency stays within 1e-6 Hz of f0."""
+    from orchestrator.analysis import ffc
+    from orchestrator.microgrid import scenario
+
+    scn = scenario.load(SCENARIOS[name]).with_changes(
+        case=2, operations=(), stop_time=20.0, record=("sup.df",)
+    )
+    r = ffc.simulate(scn)
+    assert r.ok, r.error
+    f0 = 50.0
+    worst = float(np.max(np.abs(r.data["sup.df"].to_numpy()))) * f0
+    print(f"{name}: flat 20 s, max |df| = {worst:.3g} Hz")
+    assert worst < 1e-6
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_the_ffc_cuts_the_frequency_deviation(name):
+    """The first restoring operation of each example (a tie closing that picks load up),
+    case 1 against case 2: the FFC cuts df_pk (run to 7 s after the operation)."""
+    from orchestrator.analysis import ffc
+    from orchestrator.microgrid import metrics, scenario
+
+    base = scenario.load(SCENARIOS[name])
+    op = base.operations[0]
+    out = {}
+    for case in (1, 2):
+        scn = base.with_changes(case=case, operations=(op,), stop_time=op.time + 7.0)
+        r = ffc.simulate(scn)
+        assert r.ok, r.error
+        out[case] = metrics.compute(r.data, f0=50.0, operations=[op.time])["df_pk"]
+    cut = 1 - out[1] / out[2]
+    print(f"{name}: df_pk case 2 {out[2]:.4g} Hz, case 1 {out[1]:.4g} Hz, cut {cut:.1%}")
+    assert cut > 0.5

@@ -234,11 +234,29 @@ def test_ffc_design_key_covers_every_input(mg, tops, fmu_copy, monkeypatch):
 
 
 def test_norton_key_covers_the_fmu_and_the_rating(fmu_copy):
-    base = builder._norton_key("SynchronousGenerator", 0.8)
-    assert builder._norton_key("SynchronousGenerator", 0.9) != base
+    def key(**params):
+        return builder._norton_key(
+            "SynchronousGenerator", {"S_rated": 0.8, "S_base": 2.92, **params}
+        )
+
+    base = key()
+    assert key(S_rated=0.9) != base
+    assert key(S_base=56.0) != base  # the base of G_N, B_N
+    assert key(Xppd=0.2) != base  # a unit's parameter override
     path = fmu_copy / "SynchronousGenerator.fmu"
     path.write_bytes(path.read_bytes() + b"\0")
-    assert builder._norton_key("SynchronousGenerator", 0.8) != base
+    assert key() != base
+
+
+def test_norton_admittance_is_on_the_system_base():
+    """G_N, B_N read from the SG FMU: (S_rated / S_base) / (R_s + j X''_d) with the network's
+    S_base (a feeder's, not the FMU's default 2.92 MVA)."""
+
+    dg = nw.DG("SG1", "b1", "synchronous", 25.0)
+    for s_base in (2.92, 56.0):
+        g, b = builder._norton("SynchronousGenerator", dg, s_base)
+        y = (25.0 / s_base) / complex(0.04, 0.12)  # Table II R_s, X''_d
+        assert complex(g, b) == pytest.approx(y, rel=1e-12)
 
 
 def test_source_digest_and_versions(tmp_path):
