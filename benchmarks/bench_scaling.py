@@ -171,8 +171,8 @@ def main(argv=None) -> int:
             kinds = ", ".join(f"{k} {v:.2f}" for k, v in sorted(r["by_kind_us"].items()))
             core_us = r["loop_us"] - sum(r["by_kind_us"].values())
             # the clock's cost per call is an estimate: a small negative rest means ~0
-            core = f"{core_us:.2f}" if core_us > 0 else f"~0 ({core_us:.2f}, clock estimate)"
-            print(f"{'':24s} inside the FMUs (us/step): {kinds}; the core's own: {core}")
+            own = f"{core_us:.2f}" if core_us > 0 else f"~0 ({core_us:.2f}, clock estimate)"
+            print(f"{'':24s} inside the FMUs (us/step): {kinds}; the core's own: {own}")
     buses = [r["buses"] for r in rows]
     b_net = fit(buses, [r["net_us"] for r in rows])
     b_all = fit(buses, [r["step_us"] for r in rows])
