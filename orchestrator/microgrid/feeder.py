@@ -553,7 +553,12 @@ def load(path: str | Path) -> Microgrid:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise FeederError(f"{path}: not valid TOML: {exc}") from exc
     net = pandapower_net(doc.get("network", {}), path.parent, f"{path.name} [network]")
-    mg = from_pandapower(net, doc, path.name)
+    try:
+        mg = from_pandapower(net, doc, path.name)
+    except FeederError as exc:  # an element's error names the element; say which file too
+        if str(exc).startswith(path.name):
+            raise
+        raise FeederError(f"{path.name}: {exc}") from exc
     spec = doc["network"]
     mg.source = str(spec.get("file") or f"pandapower.networks.{spec['pandapower']}")
     return mg

@@ -350,3 +350,42 @@ def test_the_ffc_cuts_the_frequency_deviation(name):
     cut = 1 - out[1] / out[2]
     print(f"{name}: df_pk case 2 {out[2]:.4g} Hz, case 1 {out[1]:.4g} Hz, cut {cut:.1%}")
     assert cut > 0.5
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda t: t.replace('bus = "Bus 14"', 'bus = "Bus 99"'), "unknown bus 'Bus 99'"),
+        (lambda t: t.replace('name = "S3"', 'name = "S9"'), "0 pandapower switches are named 'S9'"),
+        (
+            lambda t: t.replace(
+                'buses = ["Bus 4", "Bus 5", "Bus 6"]', 'buses = ["Bus 4", "Bus 3"]'
+            ),
+            "bus 'Bus 3' is already in area F1",
+        ),
+        (
+            lambda t: t.replace('bus = "Bus 14"', 'bus = "Bus 5"').replace(
+                'line = "Line 3-4"', 'line = "Line 4-5"\n[[fault]]\nline = "Line 5-6"'
+            ),
+            "dg IG2: bus 5 (Bus 5) is isolated",
+        ),
+    ],
+    ids=["unknown bus", "unknown switch", "overlapping areas", "isolated DG"],
+)
+def test_cli_names_the_element_of_a_bad_microgrid_file(tmp_path, capsys, edit, message):
+    """``mgcosim run`` on a scenario whose microgrid file is bad: one line naming the
+    element, exit code 2."""
+    from orchestrator.cli import main as cli_main
+
+    text = EXAMPLES["cigre_mv"].read_text()
+    bad = edit(text)
+    assert bad != text
+    (tmp_path / "mg.toml").write_text(bad)
+    scn = tmp_path / "scn.toml"
+    scn.write_text(
+        'name = "bad"\nmicrogrid = "mg.toml"\nstop_time = 1.0\n'
+        '[[operation]]\ntime = 0.5\nswitch = "S3"\naction = "close"\n'
+    )
+    assert cli_main(["run", str(scn), "--out", str(tmp_path / "o"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and message in err and "mg.toml" in err, err
