@@ -39,6 +39,19 @@ def _fmus_list(args: argparse.Namespace) -> int:
 def _fmus_export(args: argparse.Namespace) -> int:
     from orchestrator.cosim import fmus
 
+    if args.microgrid:  # the FMUs sized for a feeder (built from the sources, cached)
+        import shutil
+
+        from orchestrator.microgrid import builder, scenario
+
+        model = builder.microgrid_of(scenario.Scenario(microgrid=str(Path(args.microgrid))))
+        dest = Path(args.dir)
+        dest.mkdir(parents=True, exist_ok=True)
+        for kind in args.kind or fmus.KINDS:
+            target = dest / f"{kind}.fmu"
+            shutil.copyfile(builder.unit_fmu(model, kind), target)
+            print(target)
+        return 0
     for path in fmus.export(args.dir, args.kind or None):
         print(path)
     return 0
@@ -138,6 +151,12 @@ def build_parser() -> argparse.ArgumentParser:
     fe = fsub.add_parser("export", help="write the built .fmu files to DIR")
     fe.add_argument("dir", metavar="DIR", help="destination folder (created if missing)")
     fe.add_argument("--kind", action="append", help="only this kind (repeatable)")
+    fe.add_argument(
+        "--microgrid",
+        metavar="FILE",
+        help="a microgrid file (scenarios/feeders/*.toml): the Network and Supervisor FMUs "
+        "sized for that feeder, with its network in the Network's resources",
+    )
     fe.set_defaults(func=_fmus_export)
     fc = fsub.add_parser(
         "check", help="validate every FMU and run its flat (undisturbed) test in CS and ME"

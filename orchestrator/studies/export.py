@@ -13,7 +13,7 @@ import textwrap
 from pathlib import Path
 
 from orchestrator.analysis import ffc
-from orchestrator.cosim import fmus, interop, ssp
+from orchestrator.cosim import interop, ssp
 from orchestrator.cosim.master import Component
 from orchestrator.microgrid import builder as microgrid
 from orchestrator.microgrid import scenario
@@ -225,8 +225,9 @@ def export_ssp(
     for c in system.components:
         kind = Path(c.fmu).stem
         target = res / f"{kind}.fmu"
-        if not target.exists() or not os.path.samefile(target, fmus.fmu_path(kind)):
-            shutil.copyfile(fmus.fmu_path(kind), target)
+        # the unit's own FMU: for another feeder, the Network and Supervisor sized for it
+        if not target.exists() or not os.path.samefile(target, c.fmu):
+            shutil.copyfile(c.fmu, target)
         comps.append(Component(c.name, Path("resources") / f"{kind}.fmu", dict(c.start)))
     ssd = ssp.write_ssd(
         out,

@@ -389,3 +389,34 @@ def test_cli_names_the_element_of_a_bad_microgrid_file(tmp_path, capsys, edit, m
     assert cli_main(["run", str(scn), "--out", str(tmp_path / "o"), "--no-progress"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and message in err and "mg.toml" in err, err
+
+
+def test_ssp_export_of_a_feeder_runs_as_mgcosim_run(tmp_path):
+    """The SSP export of a feeder scenario carries the FMUs sized for that feeder: our master
+    on the exported SSD (Jacobi, no extrapolation, as an SSP importer runs it) gives the COI
+    frequency of ``mgcosim run`` with the same algorithm, bit for bit."""
+    from orchestrator.analysis import ffc
+    from orchestrator.cosim import interop
+    from orchestrator.microgrid import scenario
+    from orchestrator.studies import export
+
+    base = scenario.load(SCENARIOS["cigre_mv"])
+    scn = base.with_changes(
+        case=2,
+        stop_time=6.0,
+        operations=base.operations[:1],
+        ordering="jacobi",
+        extrapolation="none",
+        decimation=1,
+        record=("sup.f_coi",),
+    )
+    ssd = export.export_ssp(scn, tmp_path / "ssp")
+    comps, conns, step = interop.load_ssp(ssd)
+    assert {c.name for c in comps} >= {"net", "sup"}
+    events = interop.read_events(tmp_path / "ssp" / interop.EVENTS_FILE)
+    ours = interop.run_master(comps, conns, step, scn.stop_time, events)
+    run = ffc.simulate(scn)
+    assert ours.ok and run.ok, (ours.error, run.error)
+    np.testing.assert_array_equal(
+        ours.data["sup.f_coi"].to_numpy(), run.data["sup.f_coi"].to_numpy()
+    )
