@@ -18,6 +18,10 @@ where the time goes (per kind of FMI call and per unit).
 The compiled engine is timed three times (the machine is shared: the spread is printed);
 its figures use the fastest.
 
+Last, for issue 14: the restoration scenario as shipped (RegD and PV), case 1 with the FFC
+link's delay dT_d = 0.2 s, on one core (the process pinned to one CPU), the compiled
+engine's real-time factor (target >= 50 x) with the set-up apart.
+
 Run: ``python benchmarks/bench_master.py [--stop 110]``.
 """
 
@@ -142,7 +146,36 @@ def main() -> int:
         + ", ".join(f"{u} {s / steps * 1e6:.2f}" for u, s in sorted(per_unit.items()))
     )
     print(f"    outside the FMUs: {(p['loop_wall_s'] - floor_loop) / steps * 1e6:.2f}")
+    study_on_one_core(args.stop)
     return 0
+
+
+def study_on_one_core(stop: float) -> None:
+    """Issue 14: the restoration scenario as shipped (RegD load variation and PV), case 1
+    with the FFC link's delay dT_d = 0.2 s, the compiled engine, pinned to one core; the
+    set-up (system build with the FFC designs, from the cache if it holds them) apart."""
+    import os
+
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    base = scenario.shipped("restoration")
+    scn = base.with_changes(
+        case=1,
+        communication__delay=0.2,
+        stop_time=stop,
+        operations=tuple(o for o in base.operations if o.time < stop),
+    )
+    t0 = time.perf_counter()
+    system = microgrid.build(scn, ffc.sets_for(scn))
+    setup = time.perf_counter() - t0
+    walls = [timed(system, scn, "compiled")[0] for _ in range(3)]
+    w = min(walls)
+    print(
+        f"restoration as shipped (RegD, PV), case 1, dT_d = 0.2 s, {stop:g} s, one core "
+        f"(cpu {sorted(os.sched_getaffinity(0))}): set-up {setup:.2f} s; runs "
+        f"{', '.join(f'{x:.2f} s' for x in walls)}; fastest {w:.2f} s = {stop / w:.1f} x real "
+        f"time (target >= 50 x: {'met' if stop / w >= 50 else 'NOT met'})"
+    )
 
 
 if __name__ == "__main__":
