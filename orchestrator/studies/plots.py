@@ -19,10 +19,13 @@ def _cols(data: pd.DataFrame, suffix: str) -> list[str]:
 
 
 def _save(fig, ax, title: str, path) -> Path:
-    """Title the first panel, lay out, write the PNG and free the figure."""
+    """Title the first panel, lay out, write the PNG and free the figure.
+
+    The panels' margins are fixed (tight_layout would draw every line of a run once more
+    to measure the labels: half the time of a run's figure)."""
     if title:
         ax[0].set_title(title)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.05, top=0.96, hspace=0.12)
     path = Path(path)
     fig.savefig(path, dpi=110)
     plt.close(fig)
