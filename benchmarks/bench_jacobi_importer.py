@@ -11,9 +11,11 @@ run by libcosim (libcosimpy) with its fixed-step Jacobi algorithm and no input
 extrapolation, as an SSP importer runs it; the switch operations are applied from
 ``events.json`` at their exact times.  libcosim's COI frequency ``sup.f_coi`` x 60 Hz, sampled
 every ``--grid`` ms as libcosim labels it, is compared with the reference of
-``docs/convergence.md``: our master, feedthrough ordering with phasor extrapolation, at
-``--ref-step`` (0.1 ms), on the same grid.  The criterion is that of docs/convergence.md:
-max |f - f_ref| over the whole run below ``--tol`` (1 mHz).
+``docs/convergence.md`` that does not come from the ordering under test: our master's
+feedthrough ordering with phasor extrapolation at ``--ref-step`` (0.1 ms) and half of it,
+and the first-order Richardson extrapolation ``2 f(h_ref / 2) - f(h_ref)`` of the two, on
+the same grid.  The criterion is that of docs/convergence.md: max |f - f_ref| over the
+whole run below ``--tol`` (1 mHz).
 
 Prints one row per (case, h): the largest and rms error, its time, libcosim's wall time;
 then, per case and for all cases together, the largest step of ``--steps`` that meets the
@@ -40,8 +42,36 @@ ROOT = Path(__file__).resolve().parents[1]
 F0 = 60.0  # Hz
 
 
+def feedthrough_run(scn: scenario.Scenario, step: float, grid: float) -> np.ndarray:
+    """COI frequency [Hz] of our master (feedthrough, phasor extrapolation) on the grid.
+
+    Parameters
+    ----------
+    scn : Scenario
+    step, grid : float
+        Seconds.
+
+    Returns
+    -------
+    numpy.ndarray
+        At 0, grid, ..., stop.
+    """
+    res = ffc.simulate(
+        scn.with_changes(
+            step=step,
+            ordering="feedthrough",
+            extrapolation="phasor",
+            decimation=round(grid / step),
+            record=("sup.f_coi",),
+        )
+    )
+    if not res.ok:
+        raise RuntimeError(f"reference run at {step} s failed: {res.error}")
+    return res.data["sup.f_coi"].to_numpy() * F0
+
+
 def reference(scn: scenario.Scenario, ref_step: float, grid: float) -> np.ndarray:
-    """COI frequency [Hz] of the feedthrough reference on the grid (0, grid, ..., stop).
+    """The reference [Hz]: 2 f(ref_step / 2) - f(ref_step) of the feedthrough runs.
 
     Parameters
     ----------
@@ -53,19 +83,14 @@ def reference(scn: scenario.Scenario, ref_step: float, grid: float) -> np.ndarra
     -------
     numpy.ndarray
     """
-    n = round(grid / ref_step)
-    res = ffc.simulate(
-        scn.with_changes(
-            step=ref_step,
-            ordering="feedthrough",
-            extrapolation="phasor",
-            decimation=n,
-            record=("sup.f_coi",),
-        )
+    coarse = feedthrough_run(scn, ref_step, grid)
+    fine = feedthrough_run(scn, ref_step / 2, grid)
+    print(
+        f"case {scn.case}: reference 2 f({ref_step * 5e2:g} ms) - f({ref_step * 1e3:g} ms); "
+        f"the two runs differ by up to {np.max(np.abs(fine - coarse)) * 1e3:.4g} mHz",
+        flush=True,
     )
-    if not res.ok:
-        raise RuntimeError(f"reference run failed: {res.error}")
-    return res.data["sup.f_coi"].to_numpy() * F0
+    return 2 * fine - coarse
 
 
 def libcosim_run(scn, system, step: float, grid: float, folder: Path) -> tuple[np.ndarray, float]:

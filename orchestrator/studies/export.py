@@ -32,19 +32,20 @@ __all__ = [
 #: The COI-frequency error [mHz] that a Jacobi importer without input extrapolation gets,
 #: per communication step [s]: libcosim 0.11 (libcosimpy 0.0.6) running the exported
 #: single-event study (TSW4 closes at 5 s, SSW1 opens at 15 s, 25 s), max |f - f_ref| over
-#: the run against the reference of docs/convergence.md (our master, feedthrough ordering
-#: with phasor extrapolation, h = 0.1 ms, 10 ms grid), for case 2 and case 1.  Printed by
+#: the run on a 10 ms grid against the reference of docs/convergence.md that is independent
+#: of the Jacobi ordering (our master's feedthrough ordering with phasor extrapolation,
+#: 2 f(0.05 ms) - f(0.1 ms)), for case 2 and case 1.  Printed by
 #: ``benchmarks/bench_jacobi_importer.py`` (the command is in README.md).
 JACOBI_COI_ERROR_MHZ: dict[float, dict[int, float]] = {
-    5e-3: {2: 495.0, 1: 93.7},
-    2e-3: {2: 318.7, 1: 61.83},
-    1e-3: {2: 195.7, 1: 39.13},
-    5e-4: {2: 110.5, 1: 22.5},
-    1e-4: {2: 24.57, 1: 5.09},
-    5e-5: {2: 12.46, 1: 2.574},
-    2e-5: {2: 5.029, 1: 1.022},
-    4e-6: {2: 1.015, 1: 0.1817},
-    2.5e-6: {2: 0.64, 1: 0.1476},
+    5e-3: {2: 495.0, 1: 93.74},
+    2e-3: {2: 318.7, 1: 61.86},
+    1e-3: {2: 195.7, 1: 39.16},
+    5e-4: {2: 110.5, 1: 22.54},
+    1e-4: {2: 24.56, 1: 5.12},
+    5e-5: {2: 12.45, 1: 2.604},
+    2e-5: {2: 5.023, 1: 1.053},
+    4e-6: {2: 1.009, 1: 0.2117},
+    2.5e-6: {2: 0.6309, 1: 0.1324},
 }
 #: the criterion of docs/convergence.md [mHz]
 JACOBI_TOL_MHZ = 1.0
@@ -77,10 +78,9 @@ def jacobi_error(step: float) -> dict:
     """The COI-frequency error a Jacobi importer gets at ``step`` on the single-event study.
 
     Measured at the steps of :data:`JACOBI_COI_ERROR_MHZ`; between two of them interpolated
-    (log-log: the error is close to first order in h below 0.5 ms, err / h is 221-256
-    mHz/ms in case 2 there, and grows more slowly above); outside, scaled from the nearest
-    measured step in proportion to h.  At 4 and 2.5 us the case-1 figures (0.18 and 0.15
-    mHz) are at the reference's own error (0.14 mHz, docs/convergence.md).
+    (log-log: the error is close to first order in h below 0.5 ms, err / h is 221-252
+    mHz/ms in case 2 and 45-53 mHz/ms in case 1 there, and grows more slowly above);
+    outside, scaled from the nearest measured step in proportion to h.
 
     Parameters
     ----------

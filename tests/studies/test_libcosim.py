@@ -417,8 +417,9 @@ def test_stated_jacobi_error_is_that_of_a_libcosim_run(study, exported):
     libcosim (Jacobi, no input extrapolation) on the exported single-event study at the
     exported 0.5 ms, sampled every 10 ms as it labels its samples, against our master
     (feedthrough ordering, phasor extrapolation) at 0.5 ms on the same grid.  The stated
-    figure was measured against the 0.1 ms reference of docs/convergence.md, from which the
-    0.5 ms run is at most 0.321 mHz off (case 2, docs/convergence.md): tolerance 0.4 mHz.
+    figure was measured against the reference of docs/convergence.md (the feedthrough
+    ordering's 2 f(0.05 ms) - f(0.1 ms)), from which the 0.5 ms run is at most 0.4024 mHz
+    off (case 2, "max vs own ref." in docs/convergence.md): tolerance 0.45 mHz.
     """
     scn, _ = study
     out, _ = exported
@@ -433,4 +434,4 @@ def test_stated_jacobi_error_is_that_of_a_libcosim_run(study, exported):
     np.testing.assert_allclose(ref.data.index.to_numpy(), lc.index.to_numpy(), atol=1e-9)
     err = np.abs(lc["sup.f_coi"].to_numpy() - ref.data["sup.f_coi"].to_numpy()) * F0 * 1e3
     print(f"\nJacobi importer at {scn.step * 1e3:g} ms: {err.max():.4g} mHz, stated {stated} mHz")
-    assert abs(err.max() - stated) <= 0.4
+    assert abs(err.max() - stated) <= 0.45
