@@ -174,20 +174,10 @@ def pandapower_net(spec: dict, base_dir: Path, where: str = "[network]"):
         raise _err(f"{where}.kwargs", f"pandapower.networks.{name}: {exc}") from exc
 
 
-def _bus_lookup(net) -> dict[Any, int]:
-    """Bus reference (index, or a name that is unique) -> bus index."""
-    out: dict[Any, int] = {int(i): int(i) for i in net.bus.index}
-    names = net.bus["name"].astype(str)
-    counts = names.value_counts()
-    for i, nm in names.items():
-        if counts[nm] == 1 and nm not in ("None", "nan"):
-            out[nm] = int(i)
-    return out
-
-
-def _line_lookup(net) -> dict[Any, int]:
-    out: dict[Any, int] = {int(i): int(i) for i in net.line.index}
-    names = net.line["name"].astype(str)
+def _lookup(table) -> dict[Any, int]:
+    """Reference (index, or a name that is unique in the table) -> index, of buses or lines."""
+    out: dict[Any, int] = {int(i): int(i) for i in table.index}
+    names = table["name"].astype(str)
     counts = names.value_counts()
     for i, nm in names.items():
         if counts[nm] == 1 and nm not in ("None", "nan"):
@@ -251,8 +241,8 @@ def from_pandapower(net, doc: dict, where: str = "microgrid") -> Microgrid:
         netspec, {"file", "pandapower", "kwargs", "zip", "s_base_mva"}, f"{where} [network]"
     )
     _check_elements(net)
-    buses = _bus_lookup(net)
-    lines = _line_lookup(net)
+    buses = _lookup(net.bus)
+    lines = _lookup(net.line)
 
     # the island: the ext_grid buses go, with the transformers (and their switches) to them
     slack = {int(b) for b in net.ext_grid.loc[net.ext_grid["in_service"], "bus"]}
