@@ -210,14 +210,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("ssp", help="the microgrid as an SSP 1.0 system")
     ssub = sp.add_subparsers(dest="ssp_command", metavar="ACTION")
-    from orchestrator.studies import export
+    from orchestrator.studies import jacobi  # light: the help text only
 
     se = ssub.add_parser(
         "export",
         help="write SystemStructure.ssd, the FMUs under resources/ and events.json to OUT",
         description="Write the microgrid of a scenario as SSP 1.0: OUT/SystemStructure.ssd,\n"
         "the FMUs under OUT/resources/ and the switch operations in OUT/events.json.",
-        epilog=export.help_epilog(),
+        epilog=jacobi.help_epilog(),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     se.add_argument("out", metavar="OUT")

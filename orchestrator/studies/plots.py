@@ -4,14 +4,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import numpy as np
+import pandas as pd
 
 __all__ = ["plot_run", "plot_cases", "plot_fig12"]
+
+
+def _pyplot():
+    """matplotlib's pyplot on the Agg backend, imported when a figure is drawn (a run pays
+    for it after its last step, not before its first)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 def _cols(data: pd.DataFrame, suffix: str) -> list[str]:
@@ -28,7 +35,7 @@ def _save(fig, ax, title: str, path) -> Path:
     fig.subplots_adjust(left=0.09, right=0.98, bottom=0.05, top=0.96, hspace=0.12)
     path = Path(path)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _pyplot().close(fig)
     return path
 
 
@@ -40,6 +47,7 @@ def plot_run(
     operations: list[float] | None = None,
 ) -> Path:
     """Four panels: f (Hz), |V| at every node, SG and IG powers; dashed lines at operations."""
+    plt = _pyplot()
     fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
     t = data.index.to_numpy()
     if "sup.f_coi" in data:
@@ -72,6 +80,7 @@ def plot_cases(
     runs: dict[str, pd.DataFrame], path: str | Path, title: str = "", f0: float = 60.0
 ) -> Path:
     """Compare runs (e.g. cases 1-4): f, |V| at one node, total P_m and total P_IG."""
+    plt = _pyplot()
     fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
     for label, d in runs.items():
         t = d.index.to_numpy()
@@ -119,6 +128,7 @@ def plot_fig12(ratios: pd.DataFrame, e_values, d_values, path: str | Path) -> li
         drawn).
     """
     keys = [f"{k} / case {c}" for c in (2, 3, 4) for k in ("df_pk", "df_rms")]
+    plt = _pyplot()
     fig, axes = plt.subplots(3, 2, figsize=(11, 12), squeeze=False)
     panels = []
     d = np.asarray(d_values, dtype=float)
