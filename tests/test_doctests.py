@@ -20,6 +20,10 @@ MODULES = [
     "orchestrator.microgrid.signals",
     "orchestrator.microgrid.network",
     "orchestrator.analysis.aggregate",
+    "orchestrator.cosim.core",
+    "orchestrator.cosim.fmubuild",
+    "orchestrator.cosim.system",
+    "orchestrator.cosim.system_fmu",
 ]
 
 
