@@ -489,12 +489,12 @@ def test_a_second_process_reads_the_set_up_from_disk(tmp_path):
     nothing, imports neither python-control nor pandapower, and builds the same system."""
     env = dict(os.environ, MGCOSIM_CACHE_DIR=str(tmp_path / "cache"))
     env.pop("MGCOSIM_CACHE", None)
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")])
 
     def child():
         out = subprocess.run(
             [sys.executable, "-c", _CHILD, str(SINGLE_EVENT)],
             env=env,
+            cwd=tmp_path,  # the installed package (python -c puts the cwd on sys.path)
             capture_output=True,
             text=True,
             timeout=600,

@@ -283,7 +283,9 @@ class Cluster:
         self.root = root
         self.procs: list[subprocess.Popen] = []
         self.env = dict(os.environ)
-        path = [str(HERE), str(ROOT), *filter(None, os.environ.get("PYTHONPATH", "").split(":"))]
+        # the test's runner module; the package is the installed one (not the source tree,
+        # whose orchestrator/ has no built FMUs)
+        path = [str(HERE), *filter(None, os.environ.get("PYTHONPATH", "").split(":"))]
         self.env["PYTHONPATH"] = os.pathsep.join(path)
         self.address: str | None = None
         self.client = None
