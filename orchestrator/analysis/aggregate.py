@@ -167,16 +167,24 @@ def g_conv(p: AggregateParams) -> control.TransferFunction:
     return control.minreal(-1 / loop, verbose=False)
 
 
-def _eval(sys, w):
-    return np.asarray(sys(1j * np.asarray(w, dtype=float)), dtype=complex).reshape(np.shape(w))
+def _t_g_at(p: AggregateParams, s, e: float = 0.0):
+    """t_g(s) of (19) at complex points s, T_1 scaled by (1 + e) (as :func:`t_g`)."""
+    T1, T2, T3, T4, T5, T6 = p.T
+    T1 = T1 * (1 + e)
+    return (
+        (T3 * s + 1) / (T1 * T2 * s**2 + T1 * s + 1) * (T4 * s + 1) / ((T5 * s + 1) * (T6 * s + 1))
+    )
+
+
+def _v_i_at(p: AggregateParams, s, e: float = 0.0):
+    """v_i(s) of (20) at complex points s, T_E scaled by (1 + e) (as :func:`v_i`)."""
+    return 1 / (p.T_E * (1 + e) * s + 1)
 
 
 def g_conv_freq(p: AggregateParams, w) -> np.ndarray:
     """G_conv(jw) evaluated from its factors (no realization error)."""
     s = 1j * np.asarray(w, dtype=float)
-    T1, T2, T3, T4, T5, T6 = p.T
-    tg = (T3 * s + 1) / (T1 * T2 * s**2 + T1 * s + 1) * (T4 * s + 1) / ((T5 * s + 1) * (T6 * s + 1))
-    vi = 1 / (p.T_E * s + 1)
+    tg, vi = _t_g_at(p, s), _v_i_at(p, s)
     sfc = (p.P_f * s + p.I_f) / (s * (p.T_L * s + 1))
     lg = 1 / p.m + p.alpha * sfc
     qi = (
@@ -187,10 +195,11 @@ def g_conv_freq(p: AggregateParams, w) -> np.ndarray:
 
 def ffc_factor_freq(p: AggregateParams, w, e_g: float = 0.0, e_i: float = 0.0) -> np.ndarray:
     """F(jw): what the FFCs cancel of Delta P_L, with model errors e_g (T_1) and e_i (T_E)."""
-    w = np.asarray(w, dtype=float)
-    ratio_t = _eval(t_g(p), w) / _eval(t_g(p, e_g), w)
-    ratio_v = _eval(v_i(p), w) / _eval(v_i(p, e_i), w)
-    s = 1j * w
+    # the factors evaluated directly (python-control's evaluation of the same transfer
+    # functions costs ~100 x more on the norms' 40001-point grid)
+    s = 1j * np.asarray(w, dtype=float)
+    ratio_t = _t_g_at(p, s) / _t_g_at(p, s, e_g)
+    ratio_v = _v_i_at(p, s) / _v_i_at(p, s, e_i)
     return (p.alpha * ratio_t + (p.beta + s * p.T_L * p.gamma / (s * p.T_H + 1)) * ratio_v) / (
         s * p.T_L + 1
     )
