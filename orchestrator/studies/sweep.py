@@ -1425,6 +1425,12 @@ def run_sweep(
                     continue
             todo.append(r)
         pool: Any = None
+        if todo and (runner or DEFAULT_RUNNER) == DEFAULT_RUNNER:
+            # the runs' set-up (operating points, FFC designs) computed once here; the
+            # workers read it from the disk cache, so none of them designs an FFC
+            from orchestrator.analysis import ffc
+
+            ffc.prepare(r.scenario for r in todo)
         if todo:
             pool = _DaskPool(scheduler, connect_timeout) if scheduler else _LocalPool(workers)
         n_ok = sum(rec["status"] == "ok" for rec in records.values())
