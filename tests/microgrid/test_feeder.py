@@ -420,3 +420,23 @@ def test_ssp_export_of_a_feeder_runs_as_mgcosim_run(tmp_path):
     np.testing.assert_array_equal(
         ours.data["sup.f_coi"].to_numpy(), run.data["sup.f_coi"].to_numpy()
     )
+
+
+def test_a_sweep_runs_a_feeder_scenario(tmp_path):
+    """``mgcosim sweep`` over a feeder scenario: cases 1 and 2 of the CIGRE MV restoration
+    (cut to its first operation); the summary's df_pk (in Hz of the feeder's 50 Hz) is that
+    of the same runs made one by one."""
+    from orchestrator.analysis import ffc
+    from orchestrator.microgrid import metrics, scenario
+    from orchestrator.studies.sweep import SweepSpec, run_sweep
+
+    base = scenario.load(SCENARIOS["cigre_mv"])
+    base = base.with_changes(operations=base.operations[:1], stop_time=8.0)
+    summary = run_sweep(SweepSpec(base, grid={"case": [1, 2]}), tmp_path / "out", workers=2)
+    assert list(summary["status"]) == ["ok", "ok"]
+    for case, df_pk in zip(summary["case"], summary["df_pk"], strict=True):
+        r = ffc.simulate(base.with_changes(case=int(case)))
+        ops = [op.time for op in base.operations]
+        assert df_pk == pytest.approx(
+            metrics.compute(r.data, f0=50.0, operations=ops)["df_pk"], rel=1e-12
+        )
