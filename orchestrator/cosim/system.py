@@ -147,6 +147,11 @@ class SimulationError(RuntimeError):
             + (f": {message}" if message else "")
         )
 
+    def __reduce__(self):
+        # pickled (to another process) by its fields: the default would call __init__ with
+        # the message alone
+        return (type(self), (self.component, self.call, self.time, self.status, self.message))
+
     def to_dict(self) -> dict:
         return {
             "component": self.component,

@@ -186,3 +186,16 @@ def test_the_progress_bar_does_not_change_a_compiled_run():
         runs.append(m.run(0.1, events=events))
     assert all(r.ok for r in runs), [r.error for r in runs]
     pd.testing.assert_frame_equal(runs[0].data, runs[1].data, check_exact=True)
+
+
+def test_a_simulation_error_survives_pickling():
+    """A run's error crosses processes (a sweep's or a pool's worker): pickled by its
+    fields, it comes back equal (it used to fail: __init__ called with the message alone)."""
+    import pickle
+
+    from orchestrator.cosim.system import SimulationError
+
+    e = SimulationError("sg1", "fmi2DoStep", 1.25, 3, "communicationStepSize = 0")
+    back = pickle.loads(pickle.dumps(e))
+    assert type(back) is SimulationError and str(back) == str(e)
+    assert back.to_dict() == e.to_dict()
