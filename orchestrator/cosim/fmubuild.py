@@ -23,6 +23,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import platform
@@ -35,6 +36,8 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import tomllib
+
+from orchestrator.cosim import cache
 
 __all__ = ["BuildError", "source_dir", "cache_dir", "default_dims", "build_variant"]
 
@@ -59,13 +62,16 @@ def source_dir() -> Path:
 
 
 def cache_dir() -> Path:
-    """Where built variants are kept: ``$MGCOSIM_CACHE_DIR/fmus`` or the user cache folder."""
-    env = os.environ.get("MGCOSIM_CACHE_DIR")
-    if env:
-        return Path(env) / "fmus"
-    from platformdirs import user_cache_dir
+    """Where built variants are kept: ``fmus/`` in the set-up cache's folder
+    (:func:`orchestrator.cosim.cache.cache_dir`); with ``MGCOSIM_CACHE=off``, a temporary
+    folder of this process (an FMU must be a file, so the build needs a place)."""
+    base = cache.cache_dir()
+    return (base if base is not None else _process_folder()) / "fmus"
 
-    return Path(user_cache_dir("mgcosim")) / "fmus"
+
+@functools.cache
+def _process_folder() -> Path:
+    return Path(tempfile.mkdtemp(prefix="mgcosim-fmus-"))
 
 
 def default_dims(kind: str) -> dict[str, int]:
@@ -95,13 +101,16 @@ def _sources(kind: str) -> list[Path]:
 
 
 def _key(kind: str, dims: Mapping[str, int], resources: Mapping[str, bytes]) -> str:
-    h = hashlib.sha256()
-    h.update(f"{kind}\n{sorted(dims.items())}\n{_platform()}\n".encode())
-    for name in sorted(resources):
-        h.update(f"resource {name}\n".encode() + resources[name] + b"\n")
-    for f in _sources(kind):
-        h.update(f"{f.relative_to(source_dir())}\n".encode() + f.read_bytes() + b"\n")
-    return h.hexdigest()
+    """The build's content: kind, sizes, platform, resources and every source file."""
+    return cache.digest(
+        (
+            kind,
+            dict(dims),
+            _platform(),
+            {name: hashlib.sha256(data).hexdigest() for name, data in resources.items()},
+            {str(f.relative_to(source_dir())): cache.file_digest(f) for f in _sources(kind)},
+        )
+    )
 
 
 def _run(cmd: list[str], what: str) -> None:
