@@ -9,6 +9,7 @@ from __future__ import annotations
 import ctypes
 from pathlib import Path
 
+import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import (
     FMU2Model,
@@ -229,3 +230,18 @@ def declared_dependencies(d: Driver) -> dict[str, set[str] | None]:
         deps = unknown.dependencies
         out[unknown.variable.name] = None if deps is None else {v.name for v in deps}
     return out
+
+
+def check_voltage_feedthrough(d: Driver, state_only: tuple[str, ...], on_v: tuple[str, ...]):
+    """Change a DG's terminal voltage without a step: the outputs ``state_only`` read the same,
+    the outputs ``on_v`` change, and every output whose declared dependencies leave V out
+    keeps its value (what the C code does against what the XML says)."""
+    v = 1.05 * np.exp(0.1j)
+    before, after = outputs_across_a_set(d, {"V_re": v.real, "V_im": v.imag})
+    for name in state_only:
+        assert after[name] == before[name], (name, before[name], after[name])
+    for name in on_v:
+        assert after[name] != before[name], name
+    for name, deps in declared_dependencies(d).items():
+        if deps is not None and not deps & {"V_re", "V_im"}:
+            assert after[name] == before[name], name

@@ -18,7 +18,11 @@ import control
 import numpy as np
 import pytest
 from fmi_abuse import abuse
-from fmi_driver import OK, Driver, declared_dependencies, outputs_across_a_set
+from fmi_driver import (
+    OK,
+    Driver,
+    check_voltage_feedthrough,
+)
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 from sanitize import run_sanitized, sanitized_fmu
@@ -106,14 +110,7 @@ def test_norton_current_has_no_feedthrough_in_the_c_code(interface):
     change.  Every output whose declared dependencies leave V out keeps its value."""
     d = Driver(fmus.fmu_path(KIND), interface)
     assert d.init(checks.ig_operating_point(0.6, 0.2)) == OK, d.last_error()
-    v = 1.05 * np.exp(0.1j)
-    before, after = outputs_across_a_set(d, {"V_re": v.real, "V_im": v.imag})
-    for name in ("I_re", "I_im", "f_meas"):
-        assert after[name] == before[name], (name, before[name], after[name])
-    assert after["P_IG"] != before["P_IG"] and after["Q_IG"] != before["Q_IG"]
-    for name, deps in declared_dependencies(d).items():
-        if deps is not None and not deps & {"V_re", "V_im"}:
-            assert after[name] == before[name], name
+    check_voltage_feedthrough(d, ("I_re", "I_im", "f_meas"), ("P_IG", "Q_IG"))
     d.free()
 
 
