@@ -1349,20 +1349,7 @@ def norton_currents(
 
 def admittance_matrix(model: NetworkModel, closed) -> np.ndarray:
     """Complex bus admittance matrix of every node for a switch state (lines, charging)."""
-    idx = model.node_index()
-    sw_of = {s.branch: k for k, s in enumerate(model.switches)}
-    y = np.zeros((len(model.nodes), len(model.nodes)), dtype=complex)
-    for b in model.branches:
-        if not b.in_service or (b.name in sw_of and not closed[sw_of[b.name]]):
-            continue
-        i, j = idx[b.from_node], idx[b.to_node]
-        ys = 1.0 / complex(b.r, b.x)
-        ysh = 0.5j * b.b
-        y[i, i] += ys + ysh
-        y[j, j] += ys + ysh
-        y[i, j] -= ys
-        y[j, i] -= ys
-    return y
+    return admittance_matrix_sparse(model, closed).toarray()
 
 
 def admittance_matrix_sparse(model: NetworkModel, closed):
