@@ -74,24 +74,35 @@ def _fmus_check(args: argparse.Namespace) -> int:
     return 0 if checks.run_all(verbose=True) else 1
 
 
+#: ``mgcosim run``'s flags and the scenario fields they change
+RUN_FLAGS = {
+    "case": "case",
+    "delay": "communication__delay",
+    "step": "step",
+    "stop": "stop_time",
+    "engine": "engine",
+}
+
+
 def _run(args: argparse.Namespace) -> int:
     from orchestrator.microgrid import scenario
-    from orchestrator.studies import runner
+    from orchestrator.studies import overrides, runner
 
     scn = scenario.load(args.scenario)
-    changes = {}
-    if args.case is not None:
-        changes["case"] = args.case
-    if args.delay is not None:
-        changes["communication__delay"] = args.delay
-    if args.step is not None:
-        changes["step"] = args.step
-    if args.stop is not None:
-        changes["stop_time"] = args.stop
-    if args.engine is not None:
-        changes["engine"] = args.engine
-    if changes:
-        scn = scn.with_changes(**changes)
+    changes = {
+        field: getattr(args, flag)
+        for flag, field in RUN_FLAGS.items()
+        if getattr(args, flag) is not None
+    }
+    try:
+        scn, left_out = overrides.with_changes(scn, changes) if changes else (scn, ())
+    except scenario.ScenarioError as exc:  # name the flags the user typed
+        given = " ".join(
+            f"--{f} {getattr(args, f)}" for f in RUN_FLAGS if getattr(args, f) is not None
+        )
+        raise CliError(f"{given}: {exc}") from None
+    if left_out:
+        print(f"mgcosim: {overrides.left_out_line(scn.stop_time, left_out)}", file=sys.stderr)
     result = runner.run_to_folder(scn, args.out, progress=not args.no_progress)
     print((Path(args.out) / "metrics.md").read_text())
     if result.error:
@@ -158,6 +169,30 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text} must be 1 or more")
+    return value
+
+
+class _Version(argparse.Action):
+    """``--version``: computed when asked for (it reads the built FMUs and the core)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from orchestrator.studies import provenance
+
+        print(provenance.version_text())
+        parser.exit(0)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser with every subcommand."""
     p = argparse.ArgumentParser(
@@ -165,6 +200,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="FMI co-simulation of feedforward frequency control in a self-healing "
         "microgrid (IEEE 37-node feeder; Kim, 'Feedforward Control of DGs for a Self-healing "
         "Microgrid').",
+    )
+    p.add_argument(
+        "--version",
+        action=_Version,
+        help="the package version, the FMI version of each built FMU and the core's build",
     )
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
@@ -324,7 +364,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument(
         "--quick", action="store_true", help="reduced studies that finish in minutes on 2 cores"
     )
-    rp.add_argument("--workers", type=int, metavar="N", help="local worker processes")
+    rp.add_argument("--workers", type=_positive_int, metavar="N", help="local worker processes")
     rp.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler for the sweep")
     rp.add_argument("--no-progress", action="store_true")
     rp.set_defaults(func=_reproduce)
@@ -344,6 +384,10 @@ def main(argv: list[str] | None = None) -> int:
     except CliError as exc:
         print(f"mgcosim: error: {exc}", file=sys.stderr)
         return 2
-    except (ValueError, OSError, RuntimeError) as exc:
+    except OSError as exc:  # "No such file or directory: PATH", not "[Errno 2] ..."
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"mgcosim: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 2
+    except (ValueError, RuntimeError) as exc:
         print(f"mgcosim: error: {exc}", file=sys.stderr)
         return 2

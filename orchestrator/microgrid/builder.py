@@ -288,7 +288,9 @@ def start_topology(model: network.NetworkModel, ops: tuple[str, ...]) -> tuple[b
     state = list(model.initial_switch_states())
     for name in ops:
         if name not in names:
-            raise ScenarioError(f"start_topology: unknown switch {name!r} (known: {names})")
+            raise ScenarioError(
+                f"start_topology: unknown switch {name!r} (known: {', '.join(names)})"
+            )
         k = names.index(name)
         state[k] = not state[k]
     return tuple(state)
@@ -474,7 +476,9 @@ def build(scn: Scenario, ffc_sets=None) -> System:
     state = list(states)
     for k, op in enumerate(scn.operations):
         if op.switch not in names:
-            raise ScenarioError(f"operation[{k}].switch = {op.switch!r} is not a switch ({names})")
+            raise ScenarioError(
+                f"operation[{k}].switch = {op.switch!r} is not a switch ({', '.join(names)})"
+            )
         j = names.index(op.switch)
         want = op.action == "close"
         if state[j] == want:

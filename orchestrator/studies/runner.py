@@ -9,7 +9,7 @@ from orchestrator.analysis import ffc
 from orchestrator.cosim.files import json_ready, markdown_table
 from orchestrator.cosim.master import Result
 from orchestrator.microgrid import metrics, scenario
-from orchestrator.studies import plots
+from orchestrator.studies import plots, provenance
 
 __all__ = ["run_to_folder"]
 
@@ -35,6 +35,9 @@ def run_to_folder(path_or_scn, out: str | Path, progress: bool = True) -> Result
     m = metrics.of_run(scn, result)
     summary = {
         "scenario": scn.name,
+        # the code and the input that made this folder
+        "mgcosim": provenance.version_info(),
+        "scenario_sha256": provenance.scenario_digest(scn),
         "case": scn.case,
         "stop_time_s": scn.stop_time,
         "step_s": scn.step,

@@ -1,6 +1,9 @@
 """The summary of a sweep: one row per run and the line a sweep ends with.
 
-The rows are written to ``summary.csv`` and ``summary.parquet`` as the runs finish."""
+The rows are written to ``summary.csv`` and ``summary.parquet`` as the runs finish, each
+with the hash of its run's scenario; ``summary.json`` beside them names the version of the
+code (:func:`orchestrator.studies.provenance.version_info`) and the scenario hash of every
+run by its id."""
 
 from __future__ import annotations
 
@@ -9,6 +12,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+from orchestrator.cosim.files import json_ready
+from orchestrator.studies import provenance
 from orchestrator.studies.sweep.records import METRIC_NAMES
 from orchestrator.studies.sweep.spec import Run
 
@@ -34,6 +39,7 @@ def _summary_frame(runs: list[Run], records: dict[str, dict]):
         "wall_time",
         "cpu_time",
         "sim_wall_time",
+        "scenario_sha256",
     }
     column = {n: (f"field.{n}" if n in taken or n in METRIC_NAMES else n) for n in field_names}
     rows = []
@@ -55,6 +61,7 @@ def _summary_frame(runs: list[Run], records: dict[str, dict]):
         row["attempt"] = (rec or {}).get("attempt")
         err = (rec or {}).get("error")
         row["error"] = f"{err.get('type')}: {err.get('message')}" if err else None
+        row["scenario_sha256"] = _scenario_hash(r)
         rows.append(row)
     df = pd.DataFrame(rows)
     for col in ("steps", "attempt"):
@@ -63,10 +70,29 @@ def _summary_frame(runs: list[Run], records: dict[str, dict]):
     return df
 
 
+#: scenario hashes of the runs, by run id and fingerprint (a sweep rewrites its summary often)
+_HASHES: dict[tuple[str, str], str] = {}
+
+
+def _scenario_hash(r: Run) -> str:
+    key = (r.id, r.fingerprint)
+    if key not in _HASHES:
+        _HASHES[key] = provenance.scenario_digest(r.scenario)
+    return _HASHES[key]
+
+
 def _write_summary(out: Path, df) -> None:
+    meta = {
+        "mgcosim": provenance.version_info(),
+        "runs": len(df),
+        "scenario_sha256": dict(zip(df["id"], df["scenario_sha256"], strict=True))
+        if len(df)
+        else {},
+    }
     for name, write in (
         ("summary.csv", lambda p: df.to_csv(p, index=False)),
         ("summary.parquet", lambda p: df.to_parquet(p, index=False)),
+        ("summary.json", lambda p: p.write_text(json.dumps(json_ready(meta), indent=2))),
     ):
         tmp = out / f".{name}.{os.getpid()}.tmp"
         write(tmp)
