@@ -164,8 +164,15 @@ def _reproduce(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         progress=not args.no_progress,
     )
-    print((Path(args.out) / "report.md").read_text())
-    print(f"report written to {Path(args.out) / 'report.md'} ({s['wall_time_s']:.0f} s)")
+    out = Path(args.out)
+    print((out / "report.md").read_text())
+    print("wall time per study:")
+    for line in reproduce.study_lines(s):
+        print(f"  {line}")
+    print(
+        f"report written to {out / 'report.md'} and {out / 'report.html'} "
+        f"({s['wall_time_s']:.0f} s)"
+    )
     return 0
 
 

@@ -10,15 +10,21 @@ Writes into OUT:
 * ``robustness/`` -- the sweep over the FFC's model error e and delay dT_d (Fig. 12 analog):
   ratios of df_pk and df_rms of case 1 to cases 2, 3 and 4;
 * ``analysis/`` -- the analyze job (Table I analog, Figs. 3-5 analogs);
-* ``report.md`` with every table, and the CSV/Parquet/JSON data behind every number.
+* ``report.md`` and ``report.html`` (one page, figures inline) with every table, and the
+  CSV/Parquet/JSON data behind every number; ``report.json`` with the summary, the version
+  of the code and the hash of each study's scenario.
 
 ``quick=True`` runs a reduced version (shorter restoration scenario, a 3 x 3 robustness
-grid on the single-event study) that finishes in minutes on 2 cores.
+grid on the single-event study) that finishes in minutes on 2 cores.  While it runs, one
+line per study step on stderr says which runs, how many remain and the time left
+(:mod:`orchestrator.studies.progress`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import time
 from pathlib import Path
 
@@ -27,7 +33,8 @@ import pandas as pd
 
 from orchestrator.cosim.files import json_ready
 from orchestrator.microgrid import scenario
-from orchestrator.studies import plots, runner
+from orchestrator.studies import overrides, plots, provenance, runner
+from orchestrator.studies.progress import Step, StudyProgress, duration
 from orchestrator.studies.reproduce_report import (
     load_steps,
     robustness_stats,
@@ -35,7 +42,28 @@ from orchestrator.studies.reproduce_report import (
     write_report,
 )
 
-__all__ = ["reproduce"]
+__all__ = ["reproduce", "study_lines"]
+
+#: the studies, in the order they run, as the progress lines and the end name them
+SINGLE_EVENT = "single-event study (Table V, Fig. 9)"
+RESTORATION = "restoration scenario (Table VI, Fig. 11)"
+FIG8 = "Fig. 8 (small-signal model against the co-simulation)"
+ROBUSTNESS = "robustness (Fig. 12)"
+ANALYSIS = "analysis (Table I, Figs. 3-5)"
+
+# What the steps are expected to cost (wall seconds on 2 cores, measured on the development
+# machine with a warm set-up cache); they only seed the estimate of the time left, which
+# follows the measured speed from the first step on.
+#: a run's wall seconds besides its steps (set-up, results, figure)
+RUN_SETUP_S = 2.2
+#: a run's wall seconds per simulated second
+RUN_S_PER_SIM_S = 0.045
+#: a sweep's start: its worker processes and the set-up of its runs (FFC designs)
+SWEEP_START_S = 8.0
+#: one operation of Fig. 8 (its two runs and the linear model)
+FIG8_S = 4.0
+#: the analyze job, quick and full
+ANALYSIS_S = {True: 15.0, False: 60.0}
 
 
 def _scenario(name: str) -> scenario.Scenario:
@@ -49,13 +77,22 @@ def _status(res) -> str:
     return "failed" + (f" at t = {t:.3f} s" if t is not None else "")
 
 
-def _cases(base: scenario.Scenario, out: Path, progress: bool) -> tuple[pd.DataFrame, dict]:
-    """Cases 1-4 of a scenario: the table (a failed run marked, its metrics NaN), the data."""
+def _run_cost(scn: scenario.Scenario) -> float:
+    return RUN_SETUP_S + RUN_S_PER_SIM_S * scn.stop_time
+
+
+def _cases(
+    base: scenario.Scenario, out: Path, progress: bool, step=contextlib.nullcontext
+) -> tuple[pd.DataFrame, dict]:
+    """Cases 1-4 of a scenario: the table (a failed run marked, its metrics NaN), the data.
+
+    ``step`` is entered around each case (a :meth:`StudyProgress.step`)."""
     rows, data = [], {}
     for case in (1, 2, 3, 4):
         scn = base.with_changes(case=case)
         t0 = time.perf_counter()
-        res = runner.run_to_folder(scn, out / f"case{case}", progress=progress)
+        with step():
+            res = runner.run_to_folder(scn, out / f"case{case}", progress=progress)
         m = json.loads((out / f"case{case}" / "metrics.json").read_text())["metrics"]
         if not res.ok:  # a failed run has no metrics (metrics.of_run): NaN in the table
             m = dict.fromkeys(m, float("nan"))
@@ -85,25 +122,33 @@ def _labelled(runs: dict, table: pd.DataFrame) -> dict:
     }
 
 
-def _robustness(out: Path, quick: bool, workers, scheduler, progress) -> tuple[pd.DataFrame, dict]:
+def _robustness_grid(quick: bool) -> tuple[scenario.Scenario, list[float], list[float]]:
+    """The Fig. 12 sweep's base scenario and its grid of e and dT_d."""
+    if quick:
+        return _scenario("single_event"), [-0.8, 0.0, 0.8], [0.0, 0.2, 0.5]
+    return (
+        _scenario("restoration"),
+        [float(round(x, 2)) for x in np.linspace(-0.8, 0.8, 9)],
+        [float(round(x, 2)) for x in np.linspace(0.0, 0.5, 11)],
+    )
+
+
+def _robustness(
+    out: Path, quick: bool, workers, scheduler, progress, step=contextlib.nullcontext
+) -> tuple[pd.DataFrame, dict]:
     from orchestrator.studies import sweep
 
-    if quick:
-        base = _scenario("single_event")
-        e_values = [-0.8, 0.0, 0.8]
-        d_values = [0.0, 0.2, 0.5]
-    else:
-        base = _scenario("restoration")
-        e_values = [float(round(x, 2)) for x in np.linspace(-0.8, 0.8, 9)]
-        d_values = [float(round(x, 2)) for x in np.linspace(0.0, 0.5, 11)]
+    base, e_values, d_values = _robustness_grid(quick)
     grid = sweep.SweepSpec(base, fixed={"case": 1}, grid={"e": e_values, "dT_d": d_values})
-    df = sweep.run_sweep(
-        grid, out / "case1", workers=workers, scheduler=scheduler, progress=progress
-    )
+    with step():
+        df = sweep.run_sweep(
+            grid, out / "case1", workers=workers, scheduler=scheduler, progress=progress
+        )
     refs = sweep.SweepSpec(base, runs=[{"case": c} for c in (2, 3, 4)])
-    rf = sweep.run_sweep(
-        refs, out / "reference", workers=workers, scheduler=scheduler, progress=progress
-    )
+    with step():
+        rf = sweep.run_sweep(
+            refs, out / "reference", workers=workers, scheduler=scheduler, progress=progress
+        )
     ref = {int(r["case"]): r for _, r in rf.iterrows()}
     ratios = df[["e", "dT_d", "status", "df_pk", "df_rms"]].copy()
     ratios.loc[ratios["status"] != "ok", ["df_pk", "df_rms"]] = np.nan
@@ -157,14 +202,39 @@ def reproduce(
     dict
         The summary (also written to ``report.json``).
     """
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
+        raise ValueError(f"workers = {workers} must be a positive integer")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    summary: dict = {"quick": quick}
     t_start = time.perf_counter()
+    se = _scenario("single_event")
+    rs = _scenario("restoration")
+    if quick:
+        rs, _ = overrides.shortened(rs, 55.0)
+    rob_base, e_values, d_values = _robustness_grid(quick)
+    from orchestrator.analysis import smallsignal
+
+    prog = StudyProgress(
+        _plan(se, rs, rob_base, len(e_values) * len(d_values), quick, workers, scheduler),
+        enabled=progress,
+    )
+    bars = prog.bars  # the runs' and sweeps' own bars on a terminal only
+    summary: dict = {
+        "quick": quick,
+        "mgcosim": provenance.version_info(),
+        "scenario_sha256": {
+            "single_event": provenance.scenario_digest(se),
+            "restoration": provenance.scenario_digest(rs),
+            "robustness": provenance.scenario_digest(rob_base),
+        },
+        "workers": workers,
+        "scheduler": scheduler,
+    }
 
     # Table V, Fig. 9
-    se = _scenario("single_event")
-    table_v, runs_v = _cases(se, out / "single_event", progress)
+    table_v, runs_v = _cases(se, out / "single_event", bars, prog.step)
     table_v.to_csv(out / "single_event" / "table_v.csv")
     plots.plot_cases(
         _labelled(runs_v, table_v),
@@ -174,12 +244,7 @@ def reproduce(
     summary["table_v"] = table_v.to_dict(orient="index")
 
     # Table VI, Fig. 11
-    rs = _scenario("restoration")
-    if quick:
-        rs = rs.with_changes(
-            stop_time=55.0, operations=tuple(o for o in rs.operations if o.time < 55.0)
-        )
-    table_vi, runs_vi = _cases(rs, out / "restoration", progress)
+    table_vi, runs_vi = _cases(rs, out / "restoration", bars, prog.step)
     table_vi.to_csv(out / "restoration" / "table_vi.csv")
     plots.plot_cases(
         _labelled(runs_vi, table_vi),
@@ -198,12 +263,11 @@ def reproduce(
     summary["load_steps"] = load_steps(runs_v["Case 2"], se) if table_v.loc[2, "ok"] else []
 
     # Fig. 8
-    from orchestrator.analysis import smallsignal
-
     fig8 = {}
     (out / "fig8").mkdir(exist_ok=True)
     for name, (sw, action, start) in smallsignal.FIG8_OPERATIONS.items():
-        cosim, lin, figs = smallsignal.compare_operation(sw, action, start)
+        with prog.step():
+            cosim, lin, figs = smallsignal.compare_operation(sw, action, start)
         fig8[name] = (cosim, lin, figs)
         key = name.replace(" ", "_")
         cosim.to_csv(out / "fig8" / f"{key}_cosim.csv")
@@ -212,15 +276,38 @@ def reproduce(
     summary["fig8"] = {name: v[2] for name, v in fig8.items()}
 
     # Fig. 12
-    ratios, rob = _robustness(out / "robustness", quick, workers, scheduler, progress)
+    ratios, rob = _robustness(out / "robustness", quick, workers, scheduler, bars, prog.step)
     rob["stats"] = robustness_stats(ratios, rob["e"], rob["dT_d"])
     summary["robustness"] = rob
 
     # Table I, Figs. 3-5
     from orchestrator.analysis import analyze
 
-    summary["analysis"] = analyze.analyze(out / "analysis", quick=quick, progress=progress)
+    with prog.step():
+        summary["analysis"] = analyze.analyze(out / "analysis", quick=quick, progress=bars)
     summary["wall_time_s"] = time.perf_counter() - t_start
+    summary["studies"] = prog.studies()
     write_report(out, summary, table_v, table_vi, ratios, rs, se=se)
     (out / "report.json").write_text(json.dumps(json_ready(summary), indent=2))
     return summary
+
+
+def _plan(se, rs, rob_base, n_grid: int, quick: bool, workers, scheduler) -> list[Step]:
+    """The steps of :func:`reproduce` in the order it runs them, with their expected cost."""
+    from orchestrator.analysis import smallsignal
+
+    pool = 1 if scheduler else max(1, workers or os.cpu_count() or 1)
+    steps = [Step(SINGLE_EVENT, f"case {c}", _run_cost(se)) for c in (1, 2, 3, 4)]
+    steps += [Step(RESTORATION, f"case {c}", _run_cost(rs)) for c in (1, 2, 3, 4)]
+    steps += [Step(FIG8, name, FIG8_S) for name in smallsignal.FIG8_OPERATIONS]
+    for label, n in ((f"case 1 over the e x dT_d grid, {n_grid} runs", n_grid), ("cases 2-4", 3)):
+        steps.append(
+            Step(ROBUSTNESS, label, SWEEP_START_S + n * _run_cost(rob_base) / min(pool, n))
+        )
+    steps.append(Step(ANALYSIS, "quick" if quick else "full", ANALYSIS_S[quick]))
+    return steps
+
+
+def study_lines(summary: dict) -> list[str]:
+    """One line per study of a :func:`reproduce` summary: its name and wall time."""
+    return [f"{x['study']}: {duration(x['wall_s'])}" for x in summary.get("studies", [])]

@@ -1,7 +1,8 @@
-"""The writer of ``mgcosim reproduce``'s ``report.md``: our numbers beside the paper's.
+"""The report of ``mgcosim reproduce``: our numbers beside the paper's.
 
 Tables V and VI and Figs. 8 and 12 beside the paper's, and every percentage, comparison and
-conclusion computed from them."""
+conclusion computed from them, built once as a document (:func:`build_report`) and written
+as ``report.md`` and ``report.html`` (:func:`write_report`)."""
 
 from __future__ import annotations
 
@@ -11,9 +12,20 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from orchestrator.cosim.files import markdown_table
 from orchestrator.microgrid import metrics, scenario
 from orchestrator.microgrid.network import S_BASE_MVA
+from orchestrator.studies import provenance
+from orchestrator.studies.progress import duration
+from orchestrator.studies.report_doc import (
+    Bullets,
+    Document,
+    Figure,
+    Heading,
+    Paragraph,
+    Table,
+    to_markdown,
+)
+from orchestrator.studies.report_html import to_html
 
 __all__ = [
     "PAPER_TABLE_V",
@@ -25,6 +37,7 @@ __all__ = [
     "settling",
     "load_steps",
     "robustness_stats",
+    "build_report",
     "write_report",
 ]
 
@@ -270,11 +283,11 @@ def _pct(x, spec: str = ".1f") -> str:
     return "-" if x is None or not math.isfinite(float(x)) else f"{float(x):{spec}} %"
 
 
-def _md_table(df: pd.DataFrame, floatfmt: str = ".4g") -> str:
-    """A DataFrame as a Markdown table, its index as the first column."""
-    header = [df.index.name or "", *(str(c) for c in df.columns)]
-    rows = [[_num(idx), *(_num(v, floatfmt) for v in row)] for idx, row in df.iterrows()]
-    return markdown_table(header, rows)
+def _df_table(df: pd.DataFrame, floatfmt: str = ".4g") -> Table:
+    """A DataFrame as a report table, its index as the first column."""
+    header = (df.index.name or "", *(str(c) for c in df.columns))
+    rows = tuple((_num(idx), *(_num(v, floatfmt) for v in row)) for idx, row in df.iterrows())
+    return Table(header, rows)
 
 
 def _setup(scn: scenario.Scenario) -> str:
@@ -293,18 +306,37 @@ def _dmax(s: dict) -> dict:
     return {r["reading"]: r for r in rows if r.get("system") == "dT_d_max"}
 
 
-def _fig12_lines(s: dict, ratios: pd.DataFrame) -> list[str]:
+def _claim_here(r: dict, d_max: float) -> str:
+    """Whether the paper's Fig. 12 claim holds for one (case, metric) ratio, and why not."""
+    if r["n"] > 0 and r["below"] == r["n"] and r["failed"] == 0:
+        return "holds"
+    if r["n"] == 0:
+        return "no completed run"
+    if r["below"] == r["n"]:
+        return f"below 1 in every completed run, but {r['failed']} run(s) failed"
+    if r["wins_up_to_s"] is None:
+        return "does not hold: not below 1 for every e even at the smallest delay"
+    return (
+        f"does not hold: below 1 for every e only up to dT_d = {_num(r['wins_up_to_s'], 'g')} s "
+        f"(grid up to {d_max:g} s)"
+    )
+
+
+def _fig12_blocks(s: dict, ratios: pd.DataFrame) -> list:
     rob = s["robustness"]
     stats = rob.get("stats") or robustness_stats(ratios, rob["e"], rob["dT_d"])
     d_max = max(float(d) for d in rob["dT_d"])
-    lines = [
-        f"e in {{{_nums(rob['e'])}}} (on T_1g and T_Ei as the FFC sees them), dT_d in "
-        f"{{{_nums(rob['dT_d'])}}} s: {rob['runs']} case-1 runs, {rob['failed']} failed "
-        "(a failed run has no ratio; for 'case 1 wins for every e' it counts as not won).",
-        f"Run set-up: {_setup_from(rob)}.",
-        "",
-        f"The paper: {PAPER_FIG12_CLAIM}.  Here, the ratio of case 1's metric to the other case's:",
-        "",
+    blocks: list = [
+        Paragraph(
+            f"e in {{{_nums(rob['e'])}}} (on T_1g and T_Ei as the FFC sees them), dT_d in "
+            f"{{{_nums(rob['dT_d'])}}} s: {rob['runs']} case-1 runs, {rob['failed']} failed "
+            "(a failed run has no ratio; for 'case 1 wins for every e' it counts as not won). "
+            f"Run set-up: {_setup_from(rob)}."
+        ),
+        Paragraph(
+            f"The paper: {PAPER_FIG12_CLAIM}.  Here, the ratio of case 1's metric to the "
+            "other case's:"
+        ),
     ]
     rows = []
     for r in stats:
@@ -315,55 +347,42 @@ def _fig12_lines(s: dict, ratios: pd.DataFrame) -> list[str]:
         )
         wins = "none" if r["wins_up_to_s"] is None else f"{_num(r['wins_up_to_s'], 'g')} s"
         below = f"{_pct(r['below_pct'], '.0f')} ({r['below']} of {r['n']})"
-        rows.append([f"case {r['case']}", r["metric"], below, wins, _num(r["max"], ".4g"), at])
-    header = [
+        rows.append(
+            (
+                f"case {r['case']}",
+                r["metric"],
+                below,
+                wins,
+                _num(r["max"], ".4g"),
+                at,
+                _claim_here(r, d_max),
+            )
+        )
+    header = (
         "ratio of case 1 to",
         "metric",
         "below 1 (share of the completed runs)",
         "case 1 wins for every e up to dT_d",
         "largest ratio",
         "at (e, dT_d)",
-    ]
-    lines += [markdown_table(header, rows), ""]
-    holds = [r for r in stats if r["below"] == r["n"] and r["failed"] == 0 and r["n"] > 0]
-    fails = [r for r in stats if r not in holds]
+        "the paper's claim here",
+    )
+    blocks.append(Table(header, tuple(rows)))
+    fails = [r for r in stats if _claim_here(r, d_max) != "holds"]
     if not fails:
-        lines.append(
-            "The paper's claim holds on this grid: every ratio is below 1 against every case."
-        )
+        verdict = "The paper's claim holds on this grid: every ratio is below 1 against every case."
     else:
-        parts = []
-        for r in fails:
-            if r["n"] == 0:
-                why = "no completed run"
-            elif r["below"] == r["n"]:
-                why = f"below 1 in every completed run, but {r['failed']} run(s) failed"
-            elif r["wins_up_to_s"] is None:
-                why = (
-                    f"below 1 in {_pct(r['below_pct'], '.0f')} of the grid, not for every e "
-                    "even at the smallest delay"
-                )
-            else:
-                why = (
-                    f"below 1 in {_pct(r['below_pct'], '.0f')} of the grid, for every e only "
-                    f"up to dT_d = {_num(r['wins_up_to_s'], 'g')} s (grid up to {d_max:g} s)"
-                )
-            parts.append(f"against case {r['case']} for {r['metric']} ({why})")
-        lines.append("The paper's claim does not hold on this grid " + "; ".join(parts) + ".")
-        if holds:
-            lines.append(
-                "It holds "
-                + ", ".join(f"against case {r['case']} for {r['metric']}" for r in holds)
-                + "."
-            )
+        verdict = (
+            f"The paper's claim does not hold on this grid for {len(fails)} of the "
+            f"{len(stats)} ratios (the last column says why)."
+        )
     dmax = _dmax(s)
     if dmax:
         paper = dmax.get("paper", {})
         vs2 = next(r for r in stats if r["case"] == 2 and r["metric"] == "df_pk")
         wins = vs2["wins_up_to_s"]
-        lines += [
-            "",
-            f"The small-signal analysis gives dT_d,max = {_num(paper.get('delay_s'), '.3f')} s "
+        verdict += (
+            f" The small-signal analysis gives dT_d,max = {_num(paper.get('delay_s'), '.3f')} s "
             f"(paper reading; {_num(dmax.get('microgrid', {}).get('delay_s'), '.3f')} s for the "
             f"microgrid reading) against the paper's "
             f"{_num(paper.get('paper_delay_s'), '.3f')} s; in the co-simulation case 1's df_pk "
@@ -373,9 +392,10 @@ def _fig12_lines(s: dict, ratios: pd.DataFrame) -> list[str]:
                 if wins is None
                 else f"up to dT_d = {_num(wins, 'g')} s (the grid ends at {d_max:g} s)"
             )
-            + ".",
-        ]
-    return lines
+            + "."
+        )
+    blocks.append(Paragraph(verdict))
+    return blocks
 
 
 def _setup_from(rob: dict) -> str:
@@ -387,7 +407,7 @@ def _setup_from(rob: dict) -> str:
     return f"{rob['base']} scenario, {_setup(scn)}"
 
 
-def _failed_lines(table: pd.DataFrame) -> list[str]:
+def _failed_lines(table: pd.DataFrame) -> list[Paragraph]:
     if "ok" not in table:
         return []
     lines = []
@@ -399,7 +419,7 @@ def _failed_lines(table: pd.DataFrame) -> list[str]:
                 + (f" ({err})" if isinstance(err, str) and err else "")
                 + ": its metrics are left out."
             )
-    return [*lines, ""] if lines else []
+    return [Paragraph(x) for x in lines]
 
 
 def _cut_sentence(table: pd.DataFrame, paper_cut: dict) -> str:
@@ -436,134 +456,226 @@ def _stress_sentence(table_vi: pd.DataFrame, pp: dict) -> str:
     )
 
 
+_STUDY_NAMES = {"single_event": "single-event study", "restoration": "restoration scenario"}
+
+
 def _settling_lines(s: dict) -> list[str]:
     """Per study and case: after how many operations f settled into the band."""
     out = []
-    names = {"single_event": "single-event study", "restoration": "restoration scenario"}
     for study, per_case in (s.get("settling") or {}).items():
         for case, rows in sorted(per_case.items(), key=lambda kv: int(kv[0])):
             if not rows:
                 continue
             n_ok = sum(bool(r["settled"]) for r in rows)
-            late = [
-                f"{r['operation']} (not within {_num(r['window_s'], 'g')} s)"
-                for r in rows
-                if not r["settled"]
-            ]
             out.append(
-                f"{names.get(study, study)}: case {case} settles into the band after {n_ok} of "
-                f"the {len(rows)} operations before the next one"
-                + (": not after " + ", ".join(late) if late else "")
+                f"{_STUDY_NAMES.get(study, study)}: case {case} settles into the band after "
+                f"{n_ok} of the {len(rows)} operations before the next one"
             )
     return out
 
 
-def write_report(out: Path, s: dict, table_v, table_vi, ratios, rs, se=None) -> None:
-    """Write ``report.md`` from the summary, the tables and the sweep's ratios.
+def _settling_table(s: dict) -> Table | None:
+    """One row per operation of each study, a pair of columns (dT_set, settled) per case."""
+    per_study = s.get("settling") or {}
+    cases = sorted({int(c) for per_case in per_study.values() for c in per_case})
+    rows = []
+    for study, per_case in per_study.items():
+        by_case = {
+            int(c): {(r["operation"], r["time"]): r for r in rs} for c, rs in per_case.items()
+        }
+        ops: dict[tuple, float] = {}
+        for rs in per_case.values():
+            for r in rs:
+                ops.setdefault((r["operation"], r["time"]), r["window_s"])
+        for (op, t0), window in sorted(ops.items(), key=lambda kv: kv[0][1]):
+            row = [
+                _STUDY_NAMES.get(study, study),
+                op,
+                f"{_num(t0, 'g')} s",
+                f"{_num(window, 'g')} s",
+            ]
+            for c in cases:
+                r = by_case.get(c, {}).get((op, t0))
+                row += (
+                    ["-", "-"]
+                    if r is None
+                    else [f"{_num(r['dT_set_s'], '.3g')} s", _num(bool(r["settled"]))]
+                )
+            rows.append(tuple(row))
+    if not rows:
+        return None
+    header = ["study", "operation", "at", "window"]
+    for c in cases:
+        header += [f"case {c}: dT_set", f"case {c}: settled"]
+    return Table(tuple(header), tuple(rows))
 
-    Every percentage, comparison and conclusion in it is computed here from these (and
-    from the paper's tables); nothing about the runs is written as fixed text.
+
+def _settings_table(s: dict, se: scenario.Scenario, rs: scenario.Scenario) -> Table:
+    """The run's settings and the version of the code that made it."""
+    v = s.get("mgcosim") or {}
+    hashes = s.get("scenario_sha256") or {}
+    rob = s.get("robustness") or {}
+    fmu_groups: dict[str, list[str]] = {}
+    for f in v.get("fmus") or []:
+        fmu_groups.setdefault(f["fmi_version"], []).append(f["kind"])
+    core = v.get("core") or {}
+    rows = [
+        ("mode", "quick (reduced studies)" if s.get("quick") else "full"),
+        ("single-event study", f"{_setup(se)}; 0-{se.stop_time:g} s"),
+        ("restoration scenario", f"{_setup(rs)}; 0-{rs.stop_time:g} s"),
+        (
+            "robustness sweep",
+            f"{rob.get('base', '-')} scenario, {rob.get('runs', '-')} case-1 runs"
+            + (f", {s['workers']} workers" if s.get("workers") else "")
+            + (f", Dask scheduler {s['scheduler']}" if s.get("scheduler") else ""),
+        ),
+        ("dT_set band", f"+-{metrics.SETTLING_BAND_HZ:g} Hz"),
+        ("mgcosim", f"{v.get('version', '-')}, code `{provenance.short(v.get('code_sha256'))}`"),
+        (
+            "FMUs",
+            "; ".join(f"FMI {k}: {', '.join(kinds)}" for k, kinds in fmu_groups.items()) or "-",
+        ),
+        (
+            "compiled core",
+            f"{core.get('library', '-')} `{provenance.short(core.get('sha256'))}`, sources "
+            f"`{provenance.short(core.get('sources_sha256'))}`, {core.get('compiler', '-')}"
+            if core.get("built")
+            else "-",
+        ),
+        ("Python", v.get("python", "-")),
+    ]
+    rows += [
+        (f"scenario {name}", f"`{provenance.short(h)}` (SHA-256 of the scenario as run)")
+        for name, h in hashes.items()
+    ]
+    rows += [(f"wall time: {x['study']}", duration(x["wall_s"])) for x in s.get("studies", [])]
+    rows.append(("total wall time", f"{_num(s.get('wall_time_s'), '.0f')} s"))
+    return Table(("setting", "value"), tuple(rows))
+
+
+def build_report(s: dict, table_v, table_vi, ratios, rs, se=None) -> Document:
+    """The report of ``mgcosim reproduce`` as a document (rendered by :func:`write_report`).
+
+    Every percentage, comparison and conclusion in it is computed here from the summary
+    ``s``, the tables and the sweep's ratios (and from the paper's tables); nothing about
+    the runs is written as fixed text.
     """
     se = se or scenario.shipped("single_event")
     band = metrics.SETTLING_BAND_HZ
     pp = paper_percentages()
-    lines = [
-        "# mgcosim reproduce report" + (" (quick)" if s["quick"] else ""),
-        "",
-        "Our numbers beside the paper's. Runs: single-event study: "
-        f"{_setup(se)}; restoration scenario: {_setup(rs)}. dT_set uses the band "
-        f"+-{band:g} Hz. Percentages: 100 {CHANGE_FORMULA} of case 1 (c1) against case 2 "
-        "(c2), and the paper's figures are computed from its own tables by the same formula.",
-        "",
-        "## Table V analog: single-event study "
-        + "("
-        + ", ".join(f"{op} at {t0:g} s" for op, t0, _ in _windows(se))
-        + ")",
-        "",
-        _md_table(_beside(table_v, PAPER_TABLE_V, ["df_pk", "df_rms", "dT_set"])),
-        "",
+    rob = s["robustness"]
+    blocks: list = [
+        Paragraph(
+            "Our numbers beside the paper's. Runs: single-event study: "
+            f"{_setup(se)}; restoration scenario: {_setup(rs)}."
+        ),
+        Paragraph(
+            f"dT_set uses the band +-{band:g} Hz. Percentages: 100 {CHANGE_FORMULA} of case 1 "
+            "(c1) against case 2 (c2), and the paper's figures are computed from its own "
+            "tables by the same formula. The run's settings and version: the last section."
+        ),
+        Heading(
+            "Table V analog: single-event study ("
+            + ", ".join(f"{op} at {t0:g} s" for op, t0, _ in _windows(se))
+            + ")"
+        ),
+        _df_table(_beside(table_v, PAPER_TABLE_V, ["df_pk", "df_rms", "dT_set"])),
         *_failed_lines(table_v),
-        _cut_sentence(table_v, pp["table_v_cut"]),
-        "",
-        "![Fig. 9 analog](single_event/fig9.png)",
-        "",
-        f"## Table VI analog: restoration scenario, 0-{rs.stop_time:g} s, RegD and PV",
-        "",
-        _md_table(_beside(table_vi, PAPER_TABLE_VI, ["df_pk", "df_rms", "dPM_rms", "dPIG_rms"])),
-        "",
+        Paragraph(_cut_sentence(table_v, pp["table_v_cut"])),
+        Figure("single_event/fig9.png", "Fig. 9 analog"),
+        Heading(f"Table VI analog: restoration scenario, 0-{rs.stop_time:g} s, RegD and PV"),
+        _df_table(_beside(table_vi, PAPER_TABLE_VI, ["df_pk", "df_rms", "dPM_rms", "dPIG_rms"])),
         *_failed_lines(table_vi),
-        _cut_sentence(table_vi, pp["table_vi_cut"]),
-        _stress_sentence(table_vi, pp),
-        "",
-        "![Fig. 11 analog](restoration/fig11.png)",
-        "",
-        "## Fig. 8 analog: small-signal model against the co-simulation (case 2)",
-        "",
-        markdown_table(
-            ["operation", "signal", "NRMSE", "extreme (co-sim)", "extreme (linear)", "rel. diff."],
-            [
-                [
+        Paragraph(_cut_sentence(table_vi, pp["table_vi_cut"])),
+        Paragraph(_stress_sentence(table_vi, pp)),
+        Figure("restoration/fig11.png", "Fig. 11 analog"),
+        Heading("Fig. 8 analog: small-signal model against the co-simulation (case 2)"),
+        Table(
+            ("operation", "signal", "NRMSE", "extreme (co-sim)", "extreme (linear)", "rel. diff."),
+            tuple(
+                (
                     op,
                     sig,
                     _pct(100 * f["nrmse"], ".2f"),
                     _num(f["extreme_cosim"], ".5f"),
                     _num(f["extreme_linear"], ".5f"),
                     _pct(100 * f["extreme_rel_diff"], ".2f"),
-                ]
+                )
                 for op, figs in s["fig8"].items()
                 for sig, f in figs.items()
-            ],
+            ),
         ),
+        Figure("fig8/fig8.png", "Fig. 8 analog"),
+        Heading(
+            f"Fig. 12 analog: robustness ({rob['base']} scenario, {rob['runs']} case-1 runs, "
+            f"{rob['failed']} failed)"
+        ),
+        *_fig12_blocks(s, ratios),
+        Figure("robustness/fig12.png", "Fig. 12 analog"),
+        Paragraph("Data: `robustness/ratios.csv` (every run), `robustness/case1/summary.csv`."),
+        Heading("Table I analog and Figs. 3-5"),
+        Paragraph(
+            "Table I analog, its notes and the data: `analysis/table_i.md`, "
+            "`analysis/analysis.json`."
+        ),
+        Figure("analysis/fig3_bode.png", "Fig. 3 analog"),
+        Figure("analysis/fig4_param_error.png", "Fig. 4 analog"),
+        Figure("analysis/fig5_delay.png", "Fig. 5 analog"),
+        Heading("Where and why the numbers differ from the paper's"),
+        Bullets(tuple(_difference_notes(s, table_v, table_vi, rs))),
     ]
-    rob = s["robustness"]
-    lines += [
-        "",
-        "![Fig. 8 analog](fig8/fig8.png)",
-        "",
-        f"## Fig. 12 analog: robustness ({rob['base']} scenario, {rob['runs']} case-1 runs, "
-        f"{rob['failed']} failed)",
-        "",
-        *_fig12_lines(s, ratios),
-        "",
-        "![Fig. 12 analog](robustness/fig12.png)",
-        "",
-        "Data: robustness/ratios.csv (every run), robustness/case1/summary.csv.",
-        "",
-        "## Table I analog and Figs. 3-5",
-        "",
-        "See analysis/ (table_i.md, fig3_bode.png, fig4_param_error.png, fig5_delay.png, "
-        "analysis.json).",
-        "",
-        "## Where and why the numbers differ from the paper's",
-        "",
+    settle = _settling_table(s)
+    if settle is not None:
+        blocks += [
+            Paragraph(
+                f"Settling into +-{band:g} Hz before the next operation (dT_set per operation "
+                "in the table below):"
+            ),
+            Bullets(tuple(_settling_lines(s))),
+            settle,
+        ]
+    blocks += [
+        Heading("Run settings and version"),
+        _settings_table(s, se, rs),
     ]
-    lines += [f"- {x}" for x in _difference_notes(s, table_v, table_vi, rs)]
-    lines += ["", f"Total wall time: {_num(s['wall_time_s'], '.0f')} s."]
-    text = "\n".join(lines) + "\n"
-    (out / "report.md").write_text(text)
+    title = "mgcosim reproduce report" + (" (quick)" if s["quick"] else "")
+    return Document(title, tuple(blocks))
+
+
+def write_report(out: Path, s: dict, table_v, table_vi, ratios, rs, se=None) -> Document:
+    """Write ``report.md`` and ``report.html`` (one document, :func:`build_report`).
+
+    Returns
+    -------
+    Document
+        What both files render.
+    """
+    doc = build_report(s, table_v, table_vi, ratios, rs, se=se)
+    out = Path(out)
+    (out / "report.md").write_text(to_markdown(doc))
+    (out / "report.html").write_text(to_html(doc, out))
+    return doc
 
 
 def _difference_notes(s: dict, table_v, table_vi, rs) -> list[str]:
-    notes = []
-    steps = s.get("load_steps") or []
-    loads = ", ".join(
-        f"{r['operation']} changes the load by {_num(r['dP_load_pu'], '+.3g')} pu"
-        if k == 0
-        else f"{r['operation']} by {_num(r['dP_load_pu'], '+.3g')} pu"
-        for k, r in enumerate(steps)
-    )
-    notes.append(
+    notes = [
         "The test microgrid is this project's (`orchestrator/microgrid/data/test_mg`): the "
         "paper's Fig. 6 is not available, so the switch locations, DG sites and hence the "
-        "restored and shed loads differ"
-        + (
-            f" (single-event study, case 2, the Network's total load P from the last sample "
-            f"before to the first after each operation: {loads}, of S_base = {S_BASE_MVA:g} MVA)"
-            if steps
-            else ""
+        "restored and shed loads differ."
+    ]
+    steps = s.get("load_steps") or []
+    if steps:
+        loads = ", ".join(
+            f"{r['operation']} changes the load by {_num(r['dP_load_pu'], '+.3g')} pu"
+            if k == 0
+            else f"{r['operation']} by {_num(r['dP_load_pu'], '+.3g')} pu"
+            for k, r in enumerate(steps)
         )
-        + "."
-    )
+        notes.append(
+            "The loads restored and shed here (single-event study, case 2, the Network's total "
+            f"load P from the last sample before to the first after each operation, of S_base "
+            f"= {S_BASE_MVA:g} MVA): {loads}."
+        )
     for name, table, paper in (
         ("single-event study", table_v, PAPER_TABLE_V),
         ("restoration scenario", table_vi, PAPER_TABLE_VI),
@@ -575,11 +687,10 @@ def _difference_notes(s: dict, table_v, table_vi, rs) -> list[str]:
                 f"{x:.2f} x the paper's {paper[2]['df_pk']:g} Hz"
                 f"{'' if abs(x - 1) < 0.005 else (' (larger)' if x > 1 else ' (smaller)')}."
             )
-    settle = _settling_lines(s)
     notes.append(
         f"dT_set uses +-{metrics.SETTLING_BAND_HZ:g} Hz, a band the paper does not state; an "
         "operation after which f has not settled into it before the next operation (or the "
-        "end) counts with the whole interval" + ("; " + "; ".join(settle) if settle else "") + "."
+        "end) counts with the whole interval (per operation: the table below)."
     )
     ratios = [
         PAPER_TABLE_VI[c][k] / float(table_vi.loc[c, k])

@@ -265,7 +265,6 @@ def test_conclusions_come_from_the_data(report):
     # settling: case 2 settles after 1 of 2 operations (close TSW4: not within 10 s)
     assert "often does not settle" not in report
     assert "case 2 settles into the band after 1 of the 2 operations" in diff
-    assert "not after close TSW4 (not within 10 s)" in diff
     assert "case 1 settles into the band after 2 of the 2 operations" in diff
     # the paper's stress values against ours: 0.163 / 0.012 ... computed, not 'about 5'
     assert "about 5 times" not in report
@@ -384,3 +383,152 @@ def test_robustness_stats_on_a_grid_without_failures():
         for x in reproduce_report.robustness_stats(r, E_VALUES, D_VALUES)
     }
     assert by[(2, "df_pk")]["wins_up_to_s"] is None and by[(2, "df_pk")]["below_pct"] == 0
+
+
+# ---------------------------------------------------------------------------- report.html
+
+MD_TABLE_ROW = re.compile(r"^\|.*\|$")
+
+
+def _prose(text: str) -> list[str]:
+    """The lines of report.md that are not table rows."""
+    return [line for line in text.splitlines() if not MD_TABLE_ROW.match(line)]
+
+
+def test_the_settling_of_each_operation_is_a_table_not_a_sentence(report):
+    """Synthetic settling (single-event study): case 1 settles after both operations in
+    3.4 s and 4.4 s, case 2 not within 10 s after close TSW4 and in 6.5 s after open SSW1.
+    Each operation is one row (not listed once per case), each case a pair of columns."""
+    diff = _section(report, "## Where and why")
+    long = [line for line in _prose(report) if len(line) > 400]
+    assert not long, long
+    rows = [line for line in diff.splitlines() if MD_TABLE_ROW.match(line)]
+    header = [c.strip() for c in rows[0].strip("|").split("|")]
+    assert header[:3] == ["study", "operation", "at"], header
+    body = {
+        c[1]: c
+        for c in ([x.strip() for x in r.strip("|").split("|")] for r in rows[2:])
+        if c[0] == "single-event study"
+    }
+    assert list(body) == ["close TSW4", "open SSW1"]
+    col = {name: k for k, name in enumerate(header)}
+    close, open_ = body["close TSW4"], body["open SSW1"]
+    assert close[col["at"]] == "5 s" and open_[col["at"]] == "15 s"
+    assert close[col["case 1: dT_set"]] == "3.4 s" and close[col["case 1: settled"]] == "yes"
+    assert close[col["case 2: dT_set"]] == "10 s" and close[col["case 2: settled"]] == "no"
+    assert open_[col["case 2: dT_set"]] == "6.5 s" and open_[col["case 2: settled"]] == "yes"
+    # each operation once in the whole section
+    assert diff.count("close TSW4") == 2  # the settling table's row and the load step
+    assert "case 2 settles into the band after 1 of the 2 operations" in diff
+
+
+def _write_figures(out) -> list[str]:
+    """A real PNG at every figure path the report names (small matplotlib figures)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = [
+        "single_event/fig9.png",
+        "restoration/fig11.png",
+        "fig8/fig8.png",
+        "robustness/fig12.png",
+        "analysis/fig3_bode.png",
+        "analysis/fig4_param_error.png",
+        "analysis/fig5_delay.png",
+    ]
+    for k, rel in enumerate(paths):
+        p = out / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fig, ax = plt.subplots(figsize=(4, 3))
+        ax.plot([0, 1, 2], [0, k, 0])
+        ax.set_title(rel)
+        fig.savefig(p, dpi=60)
+        plt.close(fig)
+    return paths
+
+
+@pytest.fixture
+def report_dir(tmp_path):
+    """report.md and report.html of synthetic data, with a PNG for every figure."""
+    figures = _write_figures(tmp_path)
+    table_v = _table(TABLE_V, failed=(3,))
+    ratios = _ratios(failed_at=(E_VALUES[0], D_VALUES[2]))
+    s = _summary(ratios)
+    s["mgcosim"] = {"version": "9.9.9", "code_sha256": "c0de" * 16}
+    reproduce_report.write_report(tmp_path, s, table_v, _table(TABLE_VI), ratios, RS)
+    return tmp_path, figures
+
+
+class _Cells(__import__("html.parser").parser.HTMLParser):
+    """The text of every table cell and the src of every image of an HTML page."""
+
+    def __init__(self):
+        super().__init__()
+        self.cells, self.images, self.links, self.scripts = [], [], [], 0
+        self._cell = None
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag in ("td", "th"):
+            self._cell = []
+        elif tag == "img":
+            self.images.append(a.get("src", ""))
+        elif tag == "link" or (tag == "a" and not a.get("href", "#").startswith("#")):
+            self.links.append(a)
+        elif tag == "script":
+            self.scripts += 1
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell.append(data)
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "th") and self._cell is not None:
+            self.cells.append(" ".join("".join(self._cell).split()))
+            self._cell = None
+
+
+def _md_cells(text: str) -> list[str]:
+    cells = []
+    for line in text.splitlines():
+        if MD_TABLE_ROW.match(line) and not re.match(r"^\|( --- \|)+$", line):
+            cells += [" ".join(c.replace("`", "").split()) for c in line.strip("|").split("|")]
+    return cells
+
+
+def test_report_html_is_one_page_from_the_same_data(report_dir):
+    import base64
+
+    out, figures = report_dir
+    md = (out / "report.md").read_text()
+    page = _Cells()
+    page.feed((out / "report.html").read_text())
+    # the same tables, cell for cell, in the same order
+    assert page.cells == _md_cells(md)
+    # every figure inline: the PNG's own bytes as a data URI, nothing fetched
+    assert len(page.images) == len(figures) == len(re.findall(r"!\[[^]]*\]\(", md))
+    for rel, src in zip(figures, page.images, strict=True):
+        head, _, b64 = src.partition(",")
+        assert head == "data:image/png;base64", src[:40]
+        assert base64.b64decode(b64) == (out / rel).read_bytes(), rel
+    assert not page.links and page.scripts == 0
+    html = (out / "report.html").read_text()
+    assert '<meta name="viewport" content="width=device-width, initial-scale=1">' in html
+    assert "http://" not in html and "https://" not in html
+    # the run's settings and version, in both
+    for text in (md, html):
+        assert "9.9.9" in text and "c0de" * 3 in text
+        assert "step 0.5 ms, feedthrough ordering" in text
+
+
+def test_report_html_in_a_browser(report_dir, tmp_path_factory):
+    """Chromium (headless) at a phone's and a desktop's width: no console error, every
+    figure decoded, no sideways scrolling of the page on the phone; a screenshot of each."""
+    import browser
+
+    out, figures = report_dir
+    shots = browser.check_page(out / "report.html", tmp_path_factory.mktemp("shots"), figures)
+    for s in shots:
+        assert s.stat().st_size > 5_000
