@@ -64,6 +64,10 @@ def test_stop_before_the_operations_runs_that_part_and_names_what_it_leaves_out(
     assert data["time"].iloc[-1] == pytest.approx(3.0)
     m = json.loads((out / "metrics.json").read_text())
     assert m["ok"] and m["stop_time_s"] == 3.0
+    # metrics.md says what the run left out; no operation in it: no dT_set ("-", not nan)
+    md = (out / "metrics.md").read_text()
+    assert "left out: close TSW4 at 5 s, open SSW1 at 15 s" in md, md
+    assert "| dT_set | - |" in md and "nan" not in md, md
 
 
 def test_stop_between_operations_keeps_the_earlier_one(tmp_path, capsys):

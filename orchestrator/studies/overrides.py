@@ -78,6 +78,8 @@ def with_changes(
     if "stop_time" in changes and isinstance(stop, int | float) and not isinstance(stop, bool):
         left_out = tuple(o for o in scn.operations if o.time > stop)
         data["operations"] = [dataclasses.asdict(o) for o in scn.operations if o.time <= stop]
+        if left_out:  # the description says what the run no longer does
+            data["description"] = f"{scn.description} ({left_out_line(stop, left_out)})".strip()
     return Scenario.from_dict(data), left_out
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 from orchestrator.analysis import ffc
@@ -56,7 +57,10 @@ def run_to_folder(path_or_scn, out: str | Path, progress: bool = True) -> Result
     (out / "metrics.json").write_text(json.dumps(json_ready(summary), indent=2))
     table = markdown_table(
         ["metric", "value", "unit"],
-        [[k, "-" if v is None else f"{v:.4g}", metrics.METRIC_UNITS[k]] for k, v in m.items()],
+        [
+            [k, "-" if v is None or not math.isfinite(v) else f"{v:.4g}", metrics.METRIC_UNITS[k]]
+            for k, v in m.items()
+        ],
     )
     lines = [f"# {scn.name}: case {scn.case}", "", scn.description, "", table]
     lines += [
