@@ -195,12 +195,15 @@ def reproduce(
     scheduler : str, optional
         Dask scheduler address for the sweep.
     progress : bool
-        Progress output.
+        One line per study step on stderr (which study, how many steps after it, the time
+        left); on a terminal also the progress bars of the runs and sweeps.
 
     Returns
     -------
     dict
-        The summary (also written to ``report.json``).
+        The summary (also written to ``report.json``): the tables, the studies' data, the
+        version of the code (``mgcosim``), the scenario hashes (``scenario_sha256``) and
+        each study's wall time (``studies``, :func:`study_lines`).
     """
     if workers is not None and (
         isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
