@@ -58,6 +58,8 @@ ANALYSIS = "analysis (Table I, Figs. 3-5)"
 RUN_SETUP_S = 2.2
 #: a run's wall seconds per simulated second
 RUN_S_PER_SIM_S = 0.045
+#: case 1's FFC designs (of each operation), besides its run
+FFC_DESIGN_S = 3.0
 #: a sweep's start: its worker processes and the set-up of its runs (FFC designs)
 SWEEP_START_S = 8.0
 #: one operation of Fig. 8 (its two runs and the linear model)
@@ -300,8 +302,9 @@ def _plan(se, rs, rob_base, n_grid: int, quick: bool, workers, scheduler) -> lis
     from orchestrator.analysis import smallsignal
 
     pool = 1 if scheduler else max(1, workers or os.cpu_count() or 1)
-    steps = [Step(SINGLE_EVENT, f"case {c}", _run_cost(se)) for c in (1, 2, 3, 4)]
-    steps += [Step(RESTORATION, f"case {c}", _run_cost(rs)) for c in (1, 2, 3, 4)]
+    ffc = {1: FFC_DESIGN_S}
+    steps = [Step(SINGLE_EVENT, f"case {c}", _run_cost(se) + ffc.get(c, 0)) for c in (1, 2, 3, 4)]
+    steps += [Step(RESTORATION, f"case {c}", _run_cost(rs) + ffc.get(c, 0)) for c in (1, 2, 3, 4)]
     steps += [Step(FIG8, name, FIG8_S) for name in smallsignal.FIG8_OPERATIONS]
     for label, n in ((f"case 1 over the e x dT_d grid, {n_grid} runs", n_grid), ("cases 2-4", 3)):
         steps.append(
