@@ -27,7 +27,6 @@ from functools import cache
 from importlib import metadata
 from pathlib import Path
 
-from orchestrator.cosim import core, fmus
 from orchestrator.cosim.cache import digest, file_digest
 from orchestrator.cosim.files import read_toml
 from orchestrator.microgrid.scenario import Scenario, ScenarioError
@@ -71,6 +70,8 @@ def _built_fmus() -> list[dict]:
     A build that has FMUs for several FMI versions lists them in ``fmus.FMI_VERSIONS``
     (``available`` and ``info`` then take the version); one that has not builds FMI 2.0 only.
     """
+    from orchestrator.cosim import fmus
+
     versions = getattr(fmus, "FMI_VERSIONS", None)
     infos = (
         [fmus.info(k, v) for v in versions for k in fmus.available(v)]
@@ -91,6 +92,9 @@ def _compiler(library: Path) -> str:
 
 def _core_build() -> dict:
     """The compiled core: its library's digest, its C sources' digest and the compiler."""
+    # imported when asked for: a sweep's worker imports this module but never needs them
+    from orchestrator.cosim import core, fmus
+
     try:
         lib = core.library_path()
     except fmus.FmuNotBuiltError:
@@ -143,7 +147,7 @@ def version_text() -> str:
         by_version.setdefault(f["fmi_version"], []).append(f["kind"])
     lines += [f"FMI {fmi}: {', '.join(kinds)}" for fmi, kinds in by_version.items()]
     if not by_version:
-        lines.append(f"FMUs: none built in {fmus.fmu_dir()} (install with 'pip install .')")
+        lines.append("FMUs: none built (install with 'pip install .')")
     c = v["core"]
     if c["built"]:
         lines.append(

@@ -36,11 +36,12 @@ def quick(tmp_path_factory):
     res = subprocess.run(
         [sys.executable, "-P", "-m", "orchestrator", "reproduce", "--quick", "--out", str(out)],
         capture_output=True,
-        text=True,
         timeout=1800,
     )
-    assert res.returncode == 0, res.stderr[-3000:]
-    return out, res.stdout, res.stderr
+    # bytes decoded as they are: text mode would turn every carriage return into a newline
+    stdout, stderr = res.stdout.decode(), res.stderr.decode()
+    assert res.returncode == 0, stderr[-3000:]
+    return out, stdout, stderr
 
 
 def test_a_log_gets_one_line_per_study_step_and_no_carriage_return(quick):

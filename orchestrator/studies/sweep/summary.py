@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Any
 
 from orchestrator.cosim.files import json_ready
-from orchestrator.studies import provenance
 from orchestrator.studies.sweep.records import METRIC_NAMES
 from orchestrator.studies.sweep.spec import Run
 
@@ -75,6 +74,8 @@ _HASHES: dict[tuple[str, str], str] = {}
 
 
 def _scenario_hash(r: Run) -> str:
+    from orchestrator.studies import provenance  # imported by the parent only, not the workers
+
     key = (r.id, r.fingerprint)
     if key not in _HASHES:
         _HASHES[key] = provenance.scenario_digest(r.scenario)
@@ -82,6 +83,8 @@ def _scenario_hash(r: Run) -> str:
 
 
 def _write_summary(out: Path, df) -> None:
+    from orchestrator.studies import provenance
+
     meta = {
         "mgcosim": provenance.version_info(),
         "runs": len(df),
