@@ -130,9 +130,10 @@ if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/core/mgcore_sources.txt)
   set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CORE_SRC}/mgcore_sources.txt)
   list(TRANSFORM CORE_NAMES PREPEND ${CORE_SRC}/ OUTPUT_VARIABLE CORE_SOURCES)
   set(CORE_SHIPPED ${CORE_SOURCES} ${CORE_SRC}/mgcore_sources.txt ${CORE_SRC}/mgcore.h
-      ${CORE_SRC}/mgcore_impl.h ${CORE_SRC}/mgcore_run.c ${CORE_SRC}/README.md ${FMI2_HEADERS})
+      ${CORE_SRC}/mgcore_impl.h ${CORE_SRC}/mgcore_run.c ${CORE_SRC}/README.md ${FMI2_HEADERS}
+      ${FMI3_HEADERS})
   add_library(mgcore SHARED ${CORE_SOURCES})
-  target_include_directories(mgcore PRIVATE ${CORE_SRC} ${FMU_COMMON}/fmi2)
+  target_include_directories(mgcore PRIVATE ${CORE_SRC} ${FMU_COMMON}/fmi2 ${FMU_COMMON}/fmi3)
   target_compile_options(mgcore PRIVATE -Wall -Wextra -Wpedantic -Werror)
   target_link_libraries(mgcore PRIVATE ${CMAKE_DL_LIBS})
   set_target_properties(mgcore PROPERTIES PREFIX "" SUFFIX ".so" C_STANDARD 99

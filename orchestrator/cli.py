@@ -64,7 +64,12 @@ def _fmus_export(args: argparse.Namespace) -> int:
 def _fmus_system(args: argparse.Namespace) -> int:
     from orchestrator.studies import system_fmu
 
-    print(system_fmu.system_fmu_command(args.scenario, args.out, case=args.case))
+    print(
+        system_fmu.system_fmu_command(
+            args.scenario, args.out, case=args.case, fmi_version=args.fmi,
+            unit_fmi_version=args.unit_fmi,
+        )
+    )  # fmt: skip
     return 0
 
 
@@ -242,7 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     fc.set_defaults(func=_fmus_check)
     fs = fsub.add_parser(
         "system",
-        help="write the whole microgrid of a scenario as one FMI 2.0 Co-Simulation FMU",
+        help="write the whole microgrid of a scenario as one FMI 2.0 or 3.0 Co-Simulation FMU",
         description="Write the test microgrid of a scenario as one system FMU: the unit FMUs "
         "and the system description in its resources, the compiled core as its binary and "
         "sources. Stepped by any importer at a step H that is a multiple of the scenario's "
@@ -252,6 +257,15 @@ def build_parser() -> argparse.ArgumentParser:
     fs.add_argument("scenario", metavar="SCENARIO.toml")
     fs.add_argument("out", metavar="OUT.fmu")
     fs.add_argument("--case", type=int, choices=[1, 2, 3, 4], help="override the case")
+    fs.add_argument(
+        "--fmi", type=int, choices=[2, 3], default=2, help="the system FMU's FMI version"
+    )
+    fs.add_argument(
+        "--unit-fmi",
+        type=int,
+        choices=[2, 3],
+        help="the FMI version of the unit FMUs inside (default: the system FMU's)",
+    )
     fs.set_defaults(func=_fmus_system)
     f.set_defaults(func=lambda a: (f.print_help(), 0)[1])
 
@@ -330,8 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
     sr.add_argument(
         "--engine",
         choices=["compiled", "python"],
-        help="default: the compiled core if it takes the system (FMI 2.0, Real connections), "
-        "else the Python engine",
+        help="default: the compiled core (the Python engine is the reference loop)",
     )
     sr.add_argument("--ordering", choices=["feedthrough", "jacobi"], default="feedthrough")
     sr.add_argument(

@@ -73,7 +73,7 @@ static int refuse_failed(mgc_system *s, const char *fn) {
     char why[sizeof s->message];
     if (s->err_set)
         snprintf(why, sizeof why, "%s: %s returned %s", s->err_unit, s->err_call,
-                 core_status_name(s->err_status));
+                 core_status_name(s->err_call, s->err_status));
     else
         snprintf(why, sizeof why, "%s", s->message);
     core_invalid(s, "%s: the run failed at t = %.6f s (%s); it cannot go on", fn,
@@ -178,6 +178,13 @@ MGC_API double mgc_timer_cost(void) {
 }
 
 MGC_API int mgc_units(const mgc_system *s) { return s ? s->nunits : 0; }
+
+MGC_API int mgc_unit_counts(const mgc_system *s, int u, long *event_mode, long *updates) {
+    if (!s || u < 0 || u >= s->nunits) return 0;
+    if (event_mode) *event_mode = s->units[u].n_event_mode;
+    if (updates) *updates = s->units[u].n_intermediate;
+    return s->units[u].version;
+}
 MGC_API const char *mgc_unit_name(const mgc_system *s, int u) {
     return (s && u >= 0 && u < s->nunits) ? s->units[u].name : "";
 }

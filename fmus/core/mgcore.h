@@ -1,8 +1,9 @@
 /* mgcore: the compiled co-simulation core of mgcosim.
  *
  * One library, two faces:
- *  - the FMI 2.0 Co-Simulation API (mgcore_fmi2.c): the library is the binary of a system
- *    FMU that reads its system description from resources/system.txt;
+ *  - the FMI 2.0 and FMI 3.0 Co-Simulation APIs (mgcore_fmi2.c, mgcore_fmi3.c): the library
+ *    is the binary of a system FMU that reads its system description from
+ *    resources/system.txt;
  *  - this small C API, for the Python master's compiled engine: the same description as
  *    text, then initialize, advance and read the recorded rows.
  *
@@ -78,6 +79,9 @@ MGC_API double mgc_profile(const mgc_system *s, int u, int kind, long *calls);
 /* seconds one empty timed region measures: what profiling adds to each call's time */
 MGC_API double mgc_timer_cost(void);
 MGC_API int mgc_units(const mgc_system *s);
+/* Unit u's FMI version (0: no such unit), its FMI 3.0 event-mode entries and Intermediate
+ * Update callbacks so far. */
+MGC_API int mgc_unit_counts(const mgc_system *s, int u, long *event_mode, long *updates);
 MGC_API const char *mgc_unit_name(const mgc_system *s, int u);
 
 #ifdef __cplusplus

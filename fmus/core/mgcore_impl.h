@@ -6,6 +6,7 @@
 #include <stdint.h>
 
 #include "fmi2Functions.h"
+#include "fmi3FunctionTypes.h"
 #include "mgcore.h"
 
 #define MGC_MSG 1024
@@ -13,8 +14,17 @@
 enum { T_REAL, T_INTEGER, T_BOOLEAN, T_STRING };
 enum { C_PARAMETER, C_CALCULATED, C_INPUT, C_OUTPUT, C_LOCAL, C_INDEPENDENT };
 enum { V_CONSTANT, V_FIXED, V_TUNABLE, V_DISCRETE, V_CONTINUOUS };
+/* profile kinds (mgc_profile); a negative kind: not timed (a call inside another) */
 enum { K_GET, K_SET, K_DER, K_STEP, K_EVENT, K_SETUP, K_NKINDS };
+/* where the Jacobi ordering records a value at t (Master's record_point) */
+enum { RP_MIXED, RP_BEFORE_INPUTS, RP_AFTER_INPUTS };
 
+/* fmi3UpdateDiscreteStates calls at one event before the unit is taken to be stuck (as
+ * orchestrator.cosim.fmi.MAX_EVENT_ITERATIONS) */
+#define MAX_EVENT_ITERATIONS 100
+
+/* A scalar element of a unit: an FMI 2.0 variable, an FMI 3.0 scalar or one element of an
+ * FMI 3.0 array (the array's value reference, its position in the array's values) */
 typedef struct {
     char *name;
     fmi2ValueReference vr;
@@ -22,42 +32,109 @@ typedef struct {
     int ndeps; /* -1: depends on every input */
     int *deps; /* variable indices */
     char **dep_names;
+    int array; /* FMI 3.0: index into the unit's arrays, -1 for a scalar */
+    int index; /* the element's 0-based position in the array's values */
 } Var;
 
-/* A unit's FMI state, after the FMI 2.0 Co-Simulation state machine, and the calls the core
- * makes on units: core_unit_allows says whether the standard allows a call in a state (its
- * calling-sequence table), core_unit_after moves the state on by the call's status.  An
- * FMI 3.0 unit maps onto the same states (its own modes added here when it needs them). */
+/* An FMI 3.0 array variable: fmi3Set sets it whole, so the core keeps the values last set
+ * (its start values first) for the elements a call does not set */
+typedef struct {
+    fmi2ValueReference vr;
+    int type, n;
+    void *shadow; /* n values of the call's C type (double, fmi3Int32, fmi3Boolean) */
+} Array;
+
+/* One FMI get or set call on elements of one kind of one unit (mgcore_values.c): the
+ * distinct value references in order of first appearance (an FMI 3.0 array whole), a buffer
+ * of all their values in the call's C type, and the position of each element in it.  What
+ * orchestrator.cosim.fmi's Reader and Writer call, with the same labels. */
+typedef struct {
+    int type, nvr;
+    fmi2ValueReference *vr;
+    size_t nvalues;
+    void *buf;
+    int n;       /* elements */
+    int *elem;   /* each one's index in the caller's list of values */
+    size_t *pos; /* and its position in buf */
+    int narr;    /* the FMI 3.0 arrays in buf: (index into the unit's arrays, first position) */
+    int *arr;
+    size_t *arr_at;
+    char *label; /* "fmi3GetFloat64(y[1], ... (2 values))" */
+} Call;
+
+/* the calls of one get or set: one per kind, in order of the kinds' first appearance */
+typedef struct {
+    int ncalls;
+    Call *calls;
+} Calls;
+
+/* A unit's FMI state, after the Co-Simulation state machines of FMI 2.0 and FMI 3.0, and the
+ * calls the core makes on units: core_unit_allows says whether the standard allows a call in
+ * a state (the calling-sequence table of the unit's version), core_unit_after moves the state
+ * on by the call's status. */
 typedef enum {
     U_NONE,         /* no instance */
     U_INSTANTIATED, /* instantiated (or reset) */
     U_INIT,         /* initialization mode */
-    U_STEP,         /* stepping: step complete */
-    U_STEP_FAILED,  /* a doStep returned fmi2Discard */
+    U_STEP,         /* stepping: step complete (FMI 2.0), Step Mode (FMI 3.0) */
+    U_EVENT,        /* FMI 3.0 Event Mode */
+    U_INTERMEDIATE, /* FMI 3.0 Intermediate Update Mode: inside the unit's callback */
+    U_STEP_FAILED,  /* a doStep returned Discard */
     U_TERMINATED,
-    U_ERROR,        /* a call returned fmi2Error: only get, reset and free */
-    U_FATAL         /* a call returned fmi2Fatal: nothing, on no instance of its FMU */
+    U_ERROR,        /* a call returned Error: only get, reset and free */
+    U_FATAL         /* a call returned Fatal: nothing, on no instance of its FMU */
 } UnitState;
 typedef enum {
     UC_INSTANTIATE,
     UC_FREE,
-    UC_SETUP,
+    UC_SETUP, /* fmi2SetupExperiment */
     UC_ENTER_INIT,
     UC_EXIT_INIT,
-    UC_SET, /* fmi2Set{Real,Integer,Boolean} */
-    UC_GET, /* fmi2GetReal */
+    UC_SET, /* fmi2Set{Real,Integer,Boolean}, fmi3Set{Float64,Int32,Boolean} */
+    UC_GET, /* the getters */
     UC_DER, /* fmi2SetRealInputDerivatives */
     UC_STEP,
+    UC_ENTER_EVENT,   /* fmi3EnterEventMode */
+    UC_UPDATE,        /* fmi3UpdateDiscreteStates */
+    UC_ENTER_STEP,    /* fmi3EnterStepMode */
     UC_TERMINATE,
     UC_NCALLS
 } UnitCall;
 
+/* the FMI 3.0 functions the core calls on a unit */
 typedef struct {
-    char *name, *dir, *model_id, *guid;
+    fmi3InstantiateCoSimulationTYPE *instantiate;
+    fmi3FreeInstanceTYPE *free_instance;
+    fmi3EnterInitializationModeTYPE *enter_init;
+    fmi3ExitInitializationModeTYPE *exit_init;
+    fmi3TerminateTYPE *terminate;
+    fmi3GetFloat64TYPE *get_float64;
+    fmi3SetFloat64TYPE *set_float64;
+    fmi3GetInt32TYPE *get_int32;
+    fmi3SetInt32TYPE *set_int32;
+    fmi3GetBooleanTYPE *get_boolean;
+    fmi3SetBooleanTYPE *set_boolean;
+    fmi3DoStepTYPE *do_step;
+    fmi3EnterEventModeTYPE *enter_event_mode;
+    fmi3UpdateDiscreteStatesTYPE *update_discrete_states;
+    fmi3EnterStepModeTYPE *enter_step_mode;
+} Fmi3;
+
+typedef struct {
+    char *name, *dir, *model_id, *guid; /* guid: the instantiationToken of an FMI 3.0 unit */
+    int version;    /* 2 or 3 */
+    int event_mode; /* FMI 3.0 hasEventMode: eventModeUsed = earlyReturnAllowed = true */
+    int provides_iu; /* FMI 3.0 providesIntermediateUpdate */
+    int wants_iu;   /* it has a rotating input: the Intermediate Update callback is passed */
     Var *vars;
     int nvars, cap;
     int *hash; /* open addressing over vars, size hash_size (power of 2) */
     int hash_size;
+    Array *arrays; /* FMI 3.0 arrays */
+    int narrays, caparrays;
+    int *ders; /* FMI 3.0: the plan's A_DER actions of this unit (its Intermediate Update) */
+    int nders;
+    long n_event_mode, n_intermediate; /* event-mode entries, Intermediate Update callbacks */
     /* loaded library and instance */
     void *lib;
     fmi2InstantiateTYPE *instantiate;
@@ -74,7 +151,8 @@ typedef struct {
     fmi2SetBooleanTYPE *set_boolean;
     fmi2SetRealInputDerivativesTYPE *set_derivatives;
     fmi2DoStepTYPE *do_step;
-    fmi2Component c;
+    Fmi3 f3;
+    void *c; /* fmi2Component or fmi3Instance */
     UnitState state;
     fmi2CallbackFunctions cb;
     struct mgc_system *sys;
@@ -92,6 +170,7 @@ typedef struct {
     int *integer; /* Integer and Boolean values */
     char *label;
     int line;
+    Calls *calls; /* FMI 3.0 units: its typed calls, made at the first use */
 } SetOp;
 
 typedef struct {
@@ -144,6 +223,8 @@ enum { S_BUS, S_LINE, S_SIGNAL };
 typedef struct {
     int kind, unit, n;
     fmi2ValueReference *vr;
+    int fast;     /* FMI 2.0 Reals only: one fmi2GetReal / fmi2SetReal of vr (else calls) */
+    Calls calls;  /* the typed calls (A_DER of an FMI 3.0 unit: the set of re, im) */
     int slot0;    /* A_GET: first bus slot */
     int nsend;    /* A_GET: lines fed by these outputs */
     int *send;
@@ -152,11 +233,12 @@ typedef struct {
     double *buf;
     int rate, re, im; /* A_DER: bus slots */
     double omega_b;
+    double t_k, u[2], du[2]; /* A_DER: the extrapolation from t_k (core_extrapolation) */
     char *label;
 } Action;
 
 /* a variable of the system FMU */
-enum { X_OUTPUT, X_INPUT, X_PARAMETER, X_SCHEDULE, X_LINK_DELAY, X_DELAY };
+enum { X_OUTPUT, X_INPUT, X_PARAMETER, X_SCHEDULE, X_LINK_DELAY, X_DELAY, X_TIME };
 typedef struct {
     fmi2ValueReference vr;
     char *name;
@@ -183,6 +265,7 @@ struct mgc_system {
     double desc_t0, desc_t1;
     int desc_has_stop, stop_by_importer;
     int jacobi, decimation;
+    int record_point; /* RP_MIXED, ... (Jacobi only) */
     double link_delay; /* dT_d of the deliveries */
     int schedule;      /* apply the events and deliveries */
     int profile;
@@ -210,7 +293,8 @@ struct mgc_system {
     int nx, capx;
 
     /* plan */
-    int nslots;
+    int nslots, nlate; /* the bus: nslots read slots, then nlate recorded link sources read
+                        * again after the inputs are set (record_point after-inputs) */
     int *slot_unit, *slot_var;
     double *bus;
     int *rec_slot;
@@ -246,10 +330,14 @@ struct mgc_system {
     double err_time;
     int err_status;
     char message[2 * MGC_MSG];
-    /* the system FMU's importer */
-    const fmi2CallbackFunctions *importer;
+    /* the system FMU's importer: its logger takes a plain message (the API layer adapts it,
+     * mgcore_sysfmu.c), what the API layer keeps of it, and the FMU's own state */
+    void (*importer_log)(const mgc_system *s, int status, const char *category,
+                         const char *message);
+    void *importer;
     char *instance_name;
     int logging;
+    int api; /* the system FMU's FMI version: 3 puts the instance into F_ERROR at any error */
 };
 
 /* ------------------------------------------------------------------ the parser's lines */
@@ -299,7 +387,11 @@ int core_grow(void **p, int n, int *cap, size_t sz);
 /* the reason of MGC_INVALID into s->message; returns -1 */
 int core_invalid(mgc_system *s, const char *fmt, ...);
 extern const char *const CORE_TYPE_NAMES[4]; /* indexed by T_REAL .. T_STRING */
-const char *core_status_name(int status);     /* "fmi2Error" */
+/* "fmi2Error", or "fmi3Error" when the call is an fmi3 one */
+const char *core_status_name(const char *call, int status);
+/* a double as Python's repr writes it (shortest round trip), for messages the Python engine
+ * writes too */
+void core_repr(double x, char *out, size_t n);
 
 /* ------------------------------------- reading a description (mgcore_parse.c, _keywords.c) */
 
@@ -332,9 +424,38 @@ int core_out_of_order(mgc_system *s, int u, const char *call);
 /* keep the first failure (unit u, the call, the time, the status, its log) and move the unit
  * to its error (or fatal) state; returns -1 */
 int core_fmu_failed(mgc_system *s, int u, fmi2Status st, const char *call);
-int core_apply_setop(mgc_system *s, const SetOp *op); /* one fmi2Set* call */
-int core_setop_label(mgc_system *s, SetOp *op);       /* op->label: "fmi2SetReal(x)" */
+/* the same at time t, with the message given (NULL: the unit's last log message) */
+int core_fmu_failed_at(mgc_system *s, int u, int st, const char *call, double t,
+                       const char *message);
+int core_apply_setop(mgc_system *s, SetOp *op);  /* one set call per kind */
+int core_setop_label(mgc_system *s, SetOp *op);  /* op->label: "fmi2SetReal(x)" */
 void core_free_setop(SetOp *op);
+/* the Intermediate Update callback of an FMI 3.0 unit with rotating inputs */
+void core_intermediate_update(fmi3InstanceEnvironment env, fmi3Float64 t,
+                              fmi3Boolean set_requested, fmi3Boolean get_allowed,
+                              fmi3Boolean step_finished, fmi3Boolean can_return_early,
+                              fmi3Boolean *early_return_requested, fmi3Float64 *early_return_time);
+
+/* ----------------------------------------- typed get and set calls (mgcore_values.c) */
+
+/* the get (set = 0) or set calls of the elements vars[0..n) of unit u */
+int core_calls_build(mgc_system *s, int u, const int *vars, int n, int set, Calls *out);
+void core_calls_free(Calls *c);
+/* read the elements into out[0..n) (as doubles); profile kind k; t for a failure */
+int core_calls_get(mgc_system *s, int u, Calls *c, double *out, int k, double t);
+/* set the elements to values[0..n) (Integer: rounded, ties to even; Boolean: != 0) */
+int core_calls_set(mgc_system *s, int u, Calls *c, const double *values, int k, double t);
+/* "fmi3SetFloat64": the name of a unit's getter (set = 0) or setter of a type */
+const char *core_call_name(const Unit *u, int set, int type);
+
+/* ------------------------------------------- input extrapolation (mgcore_extrap.c) */
+
+/* (u_k, du_k) of the rotating input of action a (A_DER) at the present point t_k, from the
+ * values just read: what an FMI 2.0 unit gets through fmi2SetRealInputDerivatives */
+void core_extrapolation(const mgc_system *s, Action *a);
+/* the input at t inside the step from t_k: u_k + du_k (t - t_k) (FMI 3.0 Intermediate
+ * Update) */
+void core_extrapolate(const Action *a, double t, double v[2]);
 
 /* a call the unit's FMI state does not allow returns from the calling function */
 #define ALLOWED(s, u, call, name)                                                              \
@@ -345,14 +466,14 @@ void core_free_setop(SetOp *op);
 /* a unit call's status: a failure returns from the calling function */
 #define CHECK(s, u, st, call)                                                                  \
     do {                                                                                       \
-        fmi2Status st_ = (st);                                                                 \
+        fmi2Status st_ = (fmi2Status)(st);                                                     \
         if (st_ > fmi2Warning) return core_fmu_failed((s), (u), st_, (call));                  \
     } while (0)
 
-/* time a call when profiling */
+/* time a call when profiling (a negative kind: not timed) */
 #define TIMED(s, un, kind, st, expr)                                                           \
     do {                                                                                       \
-        if ((s)->profile) {                                                                    \
+        if ((s)->profile && (kind) >= 0) {                                                     \
             double t_ = core_now();                                                            \
             st = (expr);                                                                       \
             (un)->prof_s[kind] += core_now() - t_;                                             \
@@ -393,5 +514,40 @@ int core_step(mgc_system *s); /* one communication step; MGC_FINISHED at the sto
 int core_evaluate_now(mgc_system *s); /* evaluate the present point again, with its events */
 int core_forward(mgc_system *s, int unit, int var, int type, double real, int integer);
 int core_apply_now(mgc_system *s, int unit, int var, int type, double real, int integer);
+
+/* ---------------------------------- the system FMU's API layers share (mgcore_sysfmu.c) */
+
+/* a system FMU instance's states (s->state: the core's run state numbers where they agree) */
+enum { F_INSTANTIATED = 2, F_INIT = 3, F_STEPPING = 4, F_TERMINATED = 6, F_ERROR = 7, F_FATAL = 9 };
+
+typedef void (*core_log_fn)(const mgc_system *s, int status, const char *category,
+                            const char *message);
+/* a message to the importer (not when logging is off, for OK and Warning) */
+void core_fmu_log(const mgc_system *s, int status, const char *category, const char *fmt, ...);
+/* a refused call: its reason logged; returns Error (FMI 3.0: the instance is in error) */
+int core_fmu_refuse(mgc_system *s, const char *fmt, ...);
+/* a core call that failed (a unit's or the description's), logged: Error, or Fatal after a
+ * unit's Fatal (then only FreeInstance) */
+int core_fmu_fail(mgc_system *s, const char *fname);
+int core_fmu_dead(mgc_system *s, const char *fname); /* a call on a dead instance: Fatal */
+/* Read resources/system.txt (and signals.bin) under dir, check the token, load and
+ * instantiate the units.  NULL with the reason in msg when it cannot. */
+mgc_system *core_fmu_instantiate(int api, const char *fname, const char *dir, const char *token,
+                                 const char *name, int logging, core_log_fn log, void *importer,
+                                 char *msg, size_t n);
+void core_fmu_free(mgc_system *s);
+int core_fmu_setup(mgc_system *s, const char *fname, double start, int stop_defined,
+                   double stop);
+int core_fmu_enter_init(mgc_system *s, const char *fname);
+int core_fmu_exit_init(mgc_system *s, const char *fname);
+int core_fmu_terminate(mgc_system *s, const char *fname);
+int core_fmu_reset(mgc_system *s, const char *fname);
+/* the values of the FMU's variables of one type (Booleans into boolean, if given, as
+ * fmi3Boolean, else into integer) */
+int core_fmu_get(mgc_system *s, const char *fname, int type, const fmi2ValueReference vr[],
+                 size_t n, double *real, int *integer, fmi3Boolean *boolean);
+int core_fmu_set(mgc_system *s, const char *fname, int type, const fmi2ValueReference vr[],
+                 size_t n, const double *real, const int *integer, const fmi3Boolean *boolean);
+int core_fmu_do_step(mgc_system *s, const char *fname, double t, double H);
 
 #endif

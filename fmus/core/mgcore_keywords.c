@@ -224,6 +224,17 @@ static int ordering_line(P *p) {
     return 0;
 }
 
+/* record_point mixed|before-inputs|after-inputs: where the Jacobi ordering records */
+static int record_point_line(P *p) {
+    static const char *const names[] = {"mixed", "before-inputs", "after-inputs"};
+    int k = lookup(p->l->tok[1], names, 3);
+    if (k < 0)
+        return perr(p, "record_point = '%s' must be mixed, before-inputs or after-inputs",
+                    p->l->tok[1]);
+    p->s->record_point = k;
+    return 0;
+}
+
 static int decimation_line(P *p) {
     long n = 0;
     if (inum(p, 1, "decimation", 1, INT_MAX, &n)) return -1;
@@ -251,11 +262,19 @@ static int inside(const char *dir) {
     }
 }
 
-/* unit NAME DIR MODEL_ID GUID */
+/* unit NAME DIR MODEL_ID GUID [VERSION [FLAG...]] */
 static int unit_line(P *p) {
     mgc_system *s = p->s;
     char **tok = p->l->tok;
     Unit *u;
+    int k, version = 2;
+    if (p->l->ntok > 5) {
+        if (!strcmp(tok[5], "3")) version = 3;
+        else if (strcmp(tok[5], "2") != 0)
+            return perr(p, "unit %s: FMI version = '%s' must be 2 or 3", tok[1], tok[5]);
+        if (version == 2 && p->l->ntok > 6)
+            return perr(p, "unit %s: '%s': an FMI 2.0 unit takes no flags", tok[1], tok[6]);
+    }
     if (find_unit(s, tok[1]) >= 0) return perr(p, "unit '%s' is declared twice", tok[1]);
     /* DIR/binaries/<platform>/MODEL_ID.so is loaded (its constructor runs then): a system FMU
      * loads nothing from outside its resources/; the engine API takes absolute folders (the
@@ -275,17 +294,76 @@ static int unit_line(P *p) {
     u->model_id = core_strdup(tok[3]);
     u->guid = core_strdup(tok[4]);
     u->sys = s;
+    u->version = version;
     s->nunits++;
     if (!u->name || !u->dir || !u->model_id || !u->guid) return perr(p, "out of memory");
     if (!u->name[0]) return perr(p, "the unit name is empty");
+    /* FMI 3.0 capabilities: hasEventMode, providesIntermediateUpdate */
+    for (k = 6; k < p->l->ntok; k++) {
+        if (!strcmp(tok[k], "event_mode")) u->event_mode = 1;
+        else if (!strcmp(tok[k], "intermediate_update")) u->provides_iu = 1;
+        else
+            return perr(p, "unit %s: unknown flag '%s' (event_mode, intermediate_update)", tok[1],
+                        tok[k]);
+    }
     return 0;
 }
 
-/* var UNIT NAME VR TYPE CAUSALITY VARIABILITY NDEPS DEP... */
+static int find_array(const Unit *u, long vr) {
+    int i;
+    for (i = 0; i < u->narrays; i++)
+        if ((long)u->arrays[i].vr == vr) return i;
+    return -1;
+}
+
+/* array UNIT VR TYPE N START_1 ... START_N: an FMI 3.0 array variable and the values its
+ * elements hold until they are set */
+static int array_line(P *p) {
+    const TLine *l = p->l;
+    int u, type, k;
+    long vr, n;
+    Unit *un;
+    Array *a;
+    size_t size;
+    if (unit_tok(p, 1, "", &u)) return -1;
+    un = &p->s->units[u];
+    if (un->version != 3) return perr(p, "unit %s is not an FMI 3.0 unit", un->name);
+    if (inum(p, 2, "valueReference", 0, 4294967295L, &vr)) return -1;
+    if (find_array(un, vr) >= 0)
+        return perr(p, "unit %s: array %ld is declared twice", un->name, vr);
+    type = lookup(l->tok[3], CORE_TYPE_NAMES, 3);
+    if (type < 0) return perr(p, "type = '%s' must be Real, Integer or Boolean", l->tok[3]);
+    if (inum(p, 4, "n", 1, MAX_COUNT, &n)) return -1;
+    if (n != l->ntok - 5)
+        return perr(p, "n = %ld values need %ld fields after n, the line has %d", n, n,
+                    l->ntok - 5);
+    if (GROW(un->arrays, un->narrays, un->caparrays)) return perr(p, "out of memory");
+    a = &un->arrays[un->narrays];
+    size = type == T_REAL ? sizeof(double) : type == T_INTEGER ? sizeof(fmi3Int32)
+                                                               : sizeof(fmi3Boolean);
+    a->shadow = calloc((size_t)n, size);
+    if (!a->shadow) return perr(p, "out of memory");
+    a->vr = (fmi2ValueReference)vr;
+    a->type = type;
+    a->n = (int)n;
+    un->narrays++;
+    for (k = 0; k < n; k++) {
+        double r;
+        int iv;
+        if (parse_value(p, 5 + k, type, "start", &r, &iv)) return -1;
+        if (type == T_REAL) ((double *)a->shadow)[k] = r;
+        else if (type == T_INTEGER) ((fmi3Int32 *)a->shadow)[k] = (fmi3Int32)iv;
+        else ((fmi3Boolean *)a->shadow)[k] = iv != 0;
+    }
+    return 0;
+}
+
+/* var UNIT NAME VR TYPE CAUSALITY VARIABILITY NDEPS DEP... [K] (K: the element's 1-based
+ * position in the FMI 3.0 array VR) */
 static int var_line(P *p) {
     const TLine *l = p->l;
-    int u, type, caus, varia, k;
-    long vr, nd;
+    int u, type, caus, varia, k, arr = -1;
+    long vr, nd, pos = 0;
     Unit *un;
     Var *v;
     if (unit_tok(p, 1, "", &u)) return -1;
@@ -296,11 +374,28 @@ static int var_line(P *p) {
     type = lookup(l->tok[4], CORE_TYPE_NAMES, 4);
     caus = lookup(l->tok[5], CAUSALITY_NAMES, 6);
     varia = lookup(l->tok[6], VARIABILITY_NAMES, 5);
-    if (type < 0) return perr(p, "type = '%s' is not an FMI 2.0 type", l->tok[4]);
-    if (caus < 0) return perr(p, "causality = '%s' is not an FMI 2.0 causality", l->tok[5]);
-    if (varia < 0) return perr(p, "variability = '%s' is not an FMI 2.0 one", l->tok[6]);
+    if (type < 0)
+        return perr(p, "type = '%s' must be Real, Integer, Boolean or String", l->tok[4]);
+    if (caus < 0) return perr(p, "causality = '%s' is not an FMI causality", l->tok[5]);
+    if (varia < 0) return perr(p, "variability = '%s' is not an FMI variability", l->tok[6]);
     if (inum(p, 7, "dependencies", -1, l->ntok - 8, &nd)) return -1;
-    if (want(p, 8 + (nd > 0 ? (int)nd : 0))) return -1;
+    if (l->ntok == 9 + (nd > 0 ? (int)nd : 0) && type != T_STRING) {
+        /* an element of an FMI 3.0 array */
+        arr = find_array(un, vr);
+        if (arr < 0)
+            return perr(p, "unit %s: %s: no array line declares valueReference %ld", un->name,
+                        l->tok[2], vr);
+        if (un->arrays[arr].type != type)
+            return perr(p, "unit %s: %s is a %s, its array %ld holds %s values", un->name,
+                        l->tok[2], CORE_TYPE_NAMES[type], vr,
+                        CORE_TYPE_NAMES[un->arrays[arr].type]);
+        if (inum(p, l->ntok - 1, "element", 1, un->arrays[arr].n, &pos)) return -1;
+    } else {
+        if (want(p, 8 + (nd > 0 ? (int)nd : 0))) return -1;
+        if (type != T_STRING && find_array(un, vr) >= 0)
+            return perr(p, "unit %s: %s: valueReference %ld is an array's: give the element's "
+                        "position", un->name, l->tok[2], vr);
+    }
     if (GROW(un->vars, un->nvars, un->cap)) return perr(p, "out of memory");
     v = &un->vars[un->nvars];
     memset(v, 0, sizeof *v);
@@ -310,6 +405,8 @@ static int var_line(P *p) {
     v->causality = caus;
     v->variability = varia;
     v->ndeps = (int)nd;
+    v->array = arr;
+    v->index = arr >= 0 ? (int)pos - 1 : 0;
     if (!v->name) return perr(p, "out of memory");
     if (nd > 0) {
         v->dep_names = malloc((size_t)nd * sizeof(char *));
@@ -366,12 +463,13 @@ static int connect_line(P *p) {
     sv = &s->units[c->src_unit].vars[c->src_var];
     dv = &s->units[c->dst_unit].vars[c->dst_var];
     if (dv->causality != C_INPUT) return perr(p, "%s%s.%s is not an input", where, tok[3], tok[4]);
-    if (sv->type != T_REAL)
-        return perr(p, "%s%s.%s is not a Real (it is a %s)", where, tok[1], tok[2],
-                    CORE_TYPE_NAMES[sv->type]);
-    if (dv->type != T_REAL)
-        return perr(p, "%s%s.%s is not a Real (it is a %s)", where, tok[3], tok[4],
-                    CORE_TYPE_NAMES[dv->type]);
+    /* one kind at both ends (the bus and the delay lines hold every kind as doubles) */
+    if (sv->type == T_STRING)
+        return perr(p, "%s%s.%s is a String (connections carry Real, Integer and Boolean "
+                    "values)", where, tok[1], tok[2]);
+    if (dv->type != sv->type)
+        return perr(p, "%s%s.%s is not a %s (it is a %s)", where, tok[3], tok[4],
+                    CORE_TYPE_NAMES[sv->type], CORE_TYPE_NAMES[dv->type]);
     if (fnum(p, 5, "delay", &c->delay) || fnum(p, 6, "quantum", &c->quantum)) return -1;
     if (c->delay < 0) return perr(p, "%sdelay = %s must be >= 0", where, tok[5]);
     if (c->quantum < 0) return perr(p, "%squantum = %s must be >= 0", where, tok[6]);
@@ -440,6 +538,21 @@ static int rotate_line(P *p) {
                     p->l->tok[5]);
     if (fnum(p, 6, "omega_b", &r->omega_b)) return -1;
     s->nrots++;
+    {
+        Unit *un = &s->units[r->unit];
+        const Var *re = &un->vars[r->re], *im = &un->vars[r->im];
+        if (re->type != T_REAL || im->type != T_REAL || re->causality != C_INPUT ||
+            im->causality != C_INPUT)
+            return perr(p, "rotating input %s.%s/%s: both must be Real inputs", un->name,
+                        re->name, im->name);
+        /* an FMI 3.0 unit gets the extrapolated phasor in its Intermediate Update */
+        if (un->version == 3 && !un->provides_iu)
+            return perr(p, "rotating input %s.%s: an FMI 3.0 unit takes it through Intermediate "
+                        "Update (providesIntermediateUpdate and the input's "
+                        "intermediateUpdate=\"true\"), which this unit does not declare",
+                        un->name, re->name);
+        un->wants_iu = 1;
+    }
     return 0;
 }
 
@@ -448,8 +561,9 @@ static int record_line(P *p) {
     mgc_system *s = p->s;
     int u, v;
     if (unit_tok(p, 1, "record: ", &u) || var_tok(p, u, 2, &v)) return -1;
-    if (s->units[u].vars[v].type != T_REAL)
-        return perr(p, "record: %s.%s is not a Real", p->l->tok[1], p->l->tok[2]);
+    if (s->units[u].vars[v].type == T_STRING)
+        return perr(p, "record: %s.%s is a String (Real, Integer and Boolean values can be "
+                    "recorded)", p->l->tok[1], p->l->tok[2]);
     if (GROW(s->rec_unit, s->nrec, s->caprec) || GROW(s->rec_var, s->nrec, s->caprec2))
         return perr(p, "out of memory");
     s->rec_unit[s->nrec] = u;
@@ -592,13 +706,18 @@ static int sysparam_line(P *p) {
         if (want(p, 4)) return -1;
         x->kind = X_LINK_DELAY;
         x->type = T_REAL;
+    } else if (!strcmp(what, "time")) { /* FMI 3.0: the independent variable */
+        if (want(p, 4)) return -1;
+        x->kind = X_TIME;
+        x->type = T_REAL;
     } else if (!strcmp(what, "delay")) {
         if (want(p, 5) || inum(p, 4, "connection", 1, p->s->nconns, &n)) return -1;
         x->kind = X_DELAY;
         x->type = T_REAL;
         x->conn = (int)n - 1;
     } else {
-        return perr(p, "'%s' is not a system parameter (schedule, link_delay, delay)", what);
+        return perr(p, "'%s' is not a system parameter (schedule, link_delay, delay, time)",
+                    what);
     }
     return 0;
 }
@@ -626,7 +745,9 @@ static const struct {
     {"ordering", 1, 1, 1, ordering_line},
     {"decimation", 1, 1, 1, decimation_line},
     {"schedule", 1, 1, 1, schedule_line},
-    {"unit", 4, 4, 4, unit_line},
+    {"record_point", 1, 1, 1, record_point_line},
+    {"unit", 4, MANY, 4, unit_line},
+    {"array", 4, MANY, 4, array_line},
     {"var", 7, MANY, 7, var_line},
     {"start", 3, 3, 3, start_line},
     {"connect", 6, 7, 6, connect_line},

@@ -164,6 +164,10 @@ static int check_exposed_inputs(mgc_system *s) {
 static int check_system(mgc_system *s) {
     int i;
     if (!(s->h > 0)) return core_invalid(s, "the description has no step");
+    if (s->record_point != RP_MIXED && !s->jacobi)
+        return core_invalid(s, "record_point = '%s' applies to the Jacobi ordering",
+                            s->record_point == RP_BEFORE_INPUTS ? "before-inputs"
+                                                                : "after-inputs");
     if (s->has_stop && !(s->t1 > s->t0))
         return core_invalid(s, "stop_time = %.17g must be > start_time = %.17g", s->t1, s->t0);
     if (core_grid_range(s, "start_time", s->t0) ||
@@ -217,6 +221,8 @@ void core_free_system(mgc_system *s) {
         }
         free(u->vars);
         free(u->hash);
+        for (v = 0; v < u->narrays; v++) free(u->arrays[v].shadow);
+        free(u->arrays);
         free(u->name);
         free(u->dir);
         free(u->model_id);

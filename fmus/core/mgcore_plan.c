@@ -20,6 +20,12 @@ void core_free_plan(mgc_system *s) {
         free(a->src);
         free(a->buf);
         free(a->label);
+        core_calls_free(&a->calls);
+    }
+    for (i = 0; i < s->nunits; i++) {
+        free(s->units[i].ders);
+        s->units[i].ders = NULL;
+        s->units[i].nders = 0;
     }
     free(s->plan);
     s->plan = NULL;
@@ -37,7 +43,7 @@ void core_free_plan(mgc_system *s) {
     free(s->rec_slot);
     s->slot_unit = s->slot_var = s->rec_slot = NULL;
     s->bus = NULL;
-    s->nslots = 0;
+    s->nslots = s->nlate = 0;
     free(s->plan_text);
     s->plan_text = NULL;
 }
@@ -50,6 +56,7 @@ typedef struct {
     int *nitems;
     int *slot_of; /* per unit: first slot */
     int *ready, *run; /* per read of one unit: can be read now; a run of them */
+    int *late_of;     /* per slot: its second slot (record_point after-inputs) or -1 */
     char *buf; /* the plan's text */
     size_t blen, bcap;
 } Build;
@@ -96,11 +103,37 @@ char *core_names_label(const char *call, const Unit *u, const int *vars, int n) 
     return out;
 }
 
-static int plan_get(mgc_system *s, Build *b, int u, const int *vars, int n) {
-    Action *a;
-    int i, k, first = slot(b, u, vars[0]);
-    const Unit *un = &s->units[u];
+/* FMI 2.0 Reals only: one fmi2GetReal or fmi2SetReal straight from or into the bus (else
+ * typed calls: orchestrator.cosim.master._Get and _Set decide the same) */
+static int fast(const Unit *un, const int *vars, int n) {
+    int i;
+    if (un->version != 2) return 0;
     for (i = 0; i < n; i++)
+        if (un->vars[vars[i]].type != T_REAL) return 0;
+    return 1;
+}
+
+/* the action's calls: one fmi2GetReal/SetReal of vr, or the typed calls */
+static int plan_calls(mgc_system *s, Action *a, const int *vars, int set) {
+    const Unit *un = &s->units[a->unit];
+    int i;
+    a->fast = fast(un, vars, a->n);
+    a->vr = malloc((size_t)a->n * sizeof(fmi2ValueReference));
+    a->label = core_names_label(a->fast ? (set ? "fmi2SetReal" : "fmi2GetReal")
+                                        : (set ? "set" : "get"),
+                                un, vars, a->n);
+    if (!a->vr || !a->label) return core_invalid(s, "out of memory");
+    for (i = 0; i < a->n; i++) a->vr[i] = un->vars[vars[i]].vr;
+    return a->fast ? 0 : core_calls_build(s, a->unit, vars, a->n, set, &a->calls);
+}
+
+/* read vars of unit u into the bus from slot0 (-1: their own slots, which must be
+ * contiguous); the lines fed by them are sent (not from a second slot) */
+static int plan_get(mgc_system *s, Build *b, int u, const int *vars, int n, int slot0) {
+    Action *a;
+    int i, k, first = slot0 >= 0 ? slot0 : slot(b, u, vars[0]);
+    const Unit *un = &s->units[u];
+    for (i = 0; slot0 < 0 && i < n; i++)
         if (slot(b, u, vars[i]) != first + i)
             return core_invalid(s, "internal: the reads of %s are not contiguous", un->name);
     new_action(s, &a);
@@ -108,12 +141,10 @@ static int plan_get(mgc_system *s, Build *b, int u, const int *vars, int n) {
     a->unit = u;
     a->n = n;
     a->slot0 = first;
-    a->vr = malloc((size_t)n * sizeof(fmi2ValueReference));
     a->send = malloc((size_t)(s->nlines + 1) * sizeof(int));
-    a->label = core_names_label("fmi2GetReal", un, vars, n);
-    if (!a->vr || !a->send || !a->label) return core_invalid(s, "out of memory");
-    for (i = 0; i < n; i++) a->vr[i] = un->vars[vars[i]].vr;
-    for (k = 0; k < s->nlines; k++)
+    if (!a->send) return core_invalid(s, "out of memory");
+    if (plan_calls(s, a, vars, 0)) return -1;
+    for (k = 0; slot0 < 0 && k < s->nlines; k++)
         if (s->lines[k].src_slot >= first && s->lines[k].src_slot < first + n)
             a->send[a->nsend++] = k;
     return 0;
@@ -121,25 +152,22 @@ static int plan_get(mgc_system *s, Build *b, int u, const int *vars, int n) {
 
 static int plan_set(mgc_system *s, Build *b, int u) {
     Action *a;
-    int i, n = b->nitems[u];
+    int i, rc, n = b->nitems[u];
     int *vars = malloc((size_t)n * sizeof(int));
-    const Unit *un = &s->units[u];
     if (!vars) return core_invalid(s, "out of memory");
     for (i = 0; i < n; i++) vars[i] = b->items[u][i].var;
     new_action(s, &a);
     a->kind = A_SET;
     a->unit = u;
     a->n = n;
-    a->vr = malloc((size_t)n * sizeof(fmi2ValueReference));
     a->src_kind = malloc((size_t)n * sizeof(int));
     a->src = malloc((size_t)n * sizeof(int));
     a->buf = calloc((size_t)n, sizeof(double));
-    a->label = core_names_label("fmi2SetReal", un, vars, n);
+    rc = !a->src_kind || !a->src || !a->buf ? core_invalid(s, "out of memory")
+                                            : plan_calls(s, a, vars, 1);
     free(vars);
-    if (!a->vr || !a->src_kind || !a->src || !a->buf || !a->label)
-        return core_invalid(s, "out of memory");
+    if (rc) return -1;
     for (i = 0; i < n; i++) {
-        a->vr[i] = un->vars[b->items[u][i].var].vr;
         a->src_kind[i] = b->items[u][i].kind;
         a->src[i] = b->items[u][i].idx;
     }
@@ -166,7 +194,7 @@ static int append_text(Build *b, const char *str) {
 
 static int make_plan_text(mgc_system *s, Build *b) {
     int i, k;
-    static const char *kinds[] = {"get", "set", "der"};
+    static const char *const kinds[] = {"get", "set", "der"};
     b->blen = 0;
     if (append_text(b, "")) return core_invalid(s, "out of memory");
     for (i = 0; i <= s->nplan; i++) {
@@ -224,6 +252,7 @@ static void build_free(Build *b, int nunits) {
     free(b->slot_of);
     free(b->ready);
     free(b->run);
+    free(b->late_of);
     free(b->buf);
 }
 
@@ -241,7 +270,23 @@ static int plan_reads(mgc_system *s, Build *b) {
         nslots += b->nrd[u];
     }
     s->nslots = nslots;
-    s->bus = calloc((size_t)nslots + 1, sizeof(double));
+    s->nlate = 0;
+    b->late_of = malloc(((size_t)nslots + 1) * sizeof(int));
+    if (!b->late_of) return oom(s);
+    for (i = 0; i < nslots; i++) b->late_of[i] = -1;
+    if (s->jacobi && s->record_point == RP_AFTER_INPUTS) {
+        /* the recorded link sources are read again after the inputs are set, into slots of
+         * their own after the others (the links keep the values read before) */
+        char *linked = calloc((size_t)nslots + 1, 2), *rec = linked + nslots + 1;
+        if (!linked) return oom(s);
+        for (i = 0; i < s->nconns; i++)
+            linked[slot(b, s->conns[i].src_unit, s->conns[i].src_var)] = 1;
+        for (i = 0; i < s->nrec; i++) rec[slot(b, s->rec_unit[i], s->rec_var[i])] = 1;
+        for (i = 0; i < nslots; i++)
+            if (linked[i] && rec[i]) b->late_of[i] = nslots + s->nlate++;
+        free(linked);
+    }
+    s->bus = calloc((size_t)(nslots + s->nlate) + 1, sizeof(double));
     s->slot_unit = malloc(((size_t)nslots + 1) * sizeof(int));
     s->slot_var = malloc(((size_t)nslots + 1) * sizeof(int));
     s->rec_slot = malloc(((size_t)s->nrec + 1) * sizeof(int));
@@ -251,7 +296,10 @@ static int plan_reads(mgc_system *s, Build *b) {
             s->slot_unit[b->slot_of[u] + i] = u;
             s->slot_var[b->slot_of[u] + i] = b->rd[u][i];
         }
-    for (i = 0; i < s->nrec; i++) s->rec_slot[i] = slot(b, s->rec_unit[i], s->rec_var[i]);
+    for (i = 0; i < s->nrec; i++) {
+        int k = slot(b, s->rec_unit[i], s->rec_var[i]);
+        s->rec_slot[i] = b->late_of[k] >= 0 ? b->late_of[k] : k;
+    }
     for (i = 0; i < s->nx; i++)
         if (s->x[i].kind == X_OUTPUT) s->x[i].slot = slot(b, s->x[i].unit, s->x[i].var);
     return 0;
@@ -321,30 +369,39 @@ static int plan_sources(mgc_system *s, Build *b) {
     return rc;
 }
 
-/* the reads of unit u whose slot is (linked = 1) or is not (0) a link source */
+/* the reads of each unit whose slot is (linked = 1) or is not (0) a link source, or all of
+ * them (2); or (3) the second reads of recorded link sources, into their own slots */
 static int jacobi_gets(mgc_system *s, Build *b, const char *is_linked, int linked) {
     int u, i;
     for (u = 0; u < s->nunits; u++) {
-        int n = 0;
-        for (i = 0; i < b->nrd[u]; i++)
-            if (is_linked[b->slot_of[u] + i] == linked) b->run[n++] = b->rd[u][i];
-        if (n && plan_get(s, b, u, b->run, n)) return -1;
+        int n = 0, first = -1;
+        for (i = 0; i < b->nrd[u]; i++) {
+            int k = b->slot_of[u] + i;
+            if (linked == 3 ? b->late_of[k] >= 0 : linked == 2 || is_linked[k] == linked) {
+                if (first < 0) first = linked == 3 ? b->late_of[k] : -1;
+                b->run[n++] = b->rd[u][i];
+            }
+        }
+        if (n && plan_get(s, b, u, b->run, n, first)) return -1;
     }
     return 0;
 }
 
-/* Jacobi: read every link source, (events,) set every input, read the rest */
+/* Jacobi: read every link source, (events,) set every input, read the rest; where the values
+ * are recorded (record_point, as Master._build): "mixed" as above, "before-inputs" everything
+ * read before the inputs are set, "after-inputs" the recorded link sources read again after */
 static int plan_jacobi(mgc_system *s, Build *b) {
-    int u, i, rc = -1;
+    int u, i, rc = -1, before = s->record_point == RP_BEFORE_INPUTS;
     char *is_linked = calloc((size_t)s->nslots + 1, 1);
     if (!is_linked) return oom(s);
     for (i = 0; i < s->nconns; i++)
         is_linked[slot(b, s->conns[i].src_unit, s->conns[i].src_var)] = 1;
-    if (jacobi_gets(s, b, is_linked, 1)) goto done;
+    if (jacobi_gets(s, b, is_linked, before ? 2 : 1)) goto done;
     s->split = s->nplan;
     for (u = 0; u < s->nunits; u++)
         if (b->nitems[u] && plan_set(s, b, u)) goto done;
-    if (jacobi_gets(s, b, is_linked, 0)) goto done;
+    if (!before && jacobi_gets(s, b, is_linked, 0)) goto done;
+    if (s->record_point == RP_AFTER_INPUTS && jacobi_gets(s, b, is_linked, 3)) goto done;
     rc = 0;
 done:
     free(is_linked);
@@ -382,11 +439,11 @@ static int feed_reads(mgc_system *s, Build *b, Feed *f, int u) {
         if (b->ready[i]) {
             b->run[n++] = b->rd[u][i];
         } else if (n) {
-            if (plan_get(s, b, u, b->run, n)) return -1;
+            if (plan_get(s, b, u, b->run, n, -1)) return -1;
             n = 0;
         }
     }
-    if (n && plan_get(s, b, u, b->run, n)) return -1;
+    if (n && plan_get(s, b, u, b->run, n, -1)) return -1;
     for (i = 0; i < b->nrd[u]; i++)
         if (b->ready[i]) {
             f->pending[b->slot_of[u] + i] = 0;
@@ -496,12 +553,13 @@ done:
     return rc;
 }
 
-/* the derivatives of rotating phasor inputs, from the values just read */
+/* the derivatives of rotating phasor inputs, from the values just read (an FMI 3.0 unit
+ * keeps them for its Intermediate Update, in which the action's calls set re, im) */
 static int plan_derivatives(mgc_system *s, Build *b) {
     int i, j;
     for (i = 0; i < s->nrots; i++) {
         const Rotation *r = &s->rots[i];
-        const Unit *un = &s->units[r->unit];
+        Unit *un = &s->units[r->unit];
         int re = -1, im = -1, vars[2];
         Action *a;
         for (j = 0; j < s->nconns; j++) {
@@ -529,6 +587,13 @@ static int plan_derivatives(mgc_system *s, Build *b) {
         a->re = re;
         a->im = im;
         a->omega_b = r->omega_b;
+        if (un->version == 3) {
+            int *d = realloc(un->ders, ((size_t)un->nders + 1) * sizeof(int));
+            if (!d) return oom(s);
+            un->ders = d;
+            un->ders[un->nders++] = s->nplan - 1;
+            if (core_calls_build(s, r->unit, vars, 2, 1, &a->calls)) return -1;
+        }
     }
     return 0;
 }

@@ -1,4 +1,5 @@
 /* One communication point and the run: the planned calls, initialization and the step. */
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -23,29 +24,38 @@ static int act(mgc_system *s, Action *a) {
     Unit *un = &s->units[a->unit];
     fmi2Status st;
     int i;
-    ALLOWED(s, a->unit, a->kind == A_GET ? UC_GET : a->kind == A_SET ? UC_SET : UC_DER, a->label);
     if (a->kind == A_GET) {
-        TIMED(s, un, K_GET, st, un->get_real(un->c, a->vr, (size_t)a->n, s->bus + a->slot0));
-        CHECK(s, a->unit, st, a->label);
+        ALLOWED(s, a->unit, UC_GET, a->label);
+        if (a->fast) {
+            TIMED(s, un, K_GET, st, un->get_real(un->c, a->vr, (size_t)a->n, s->bus + a->slot0));
+            CHECK(s, a->unit, st, a->label);
+        } else if (core_calls_get(s, a->unit, &a->calls, s->bus + a->slot0, K_GET, s->t)) {
+            return -1;
+        }
         for (i = 0; i < a->nsend; i++) {
             Line *l = &s->lines[a->send[i]];
             if (core_line_send(s, l, s->t, s->bus[l->src_slot])) return -1;
         }
     } else if (a->kind == A_SET) {
+        ALLOWED(s, a->unit, UC_SET, a->label);
         for (i = 0; i < a->n; i++) {
             if (a->src_kind[i] == S_BUS) a->buf[i] = s->bus[a->src[i]];
             else if (a->src_kind[i] == S_LINE)
                 a->buf[i] = core_line_receive(s, &s->lines[a->src[i]], s->t);
             else a->buf[i] = signal_at(&s->signals[a->src[i]], s->t);
         }
-        TIMED(s, un, K_SET, st, un->set_real(un->c, a->vr, (size_t)a->n, a->buf));
-        CHECK(s, a->unit, st, a->label);
+        if (a->fast) {
+            TIMED(s, un, K_SET, st, un->set_real(un->c, a->vr, (size_t)a->n, a->buf));
+            CHECK(s, a->unit, st, a->label);
+        } else if (core_calls_set(s, a->unit, &a->calls, a->buf, K_SET, s->t)) {
+            return -1;
+        }
     } else {
         static const fmi2Integer order[2] = {1, 1};
-        double w = a->omega_b * s->bus[a->rate];
-        a->buf[0] = -w * s->bus[a->im];
-        a->buf[1] = w * s->bus[a->re];
-        TIMED(s, un, K_DER, st, un->set_derivatives(un->c, a->vr, 2, order, a->buf));
+        core_extrapolation(s, a);
+        if (un->version == 3) return 0; /* set in the unit's Intermediate Update */
+        ALLOWED(s, a->unit, UC_DER, a->label);
+        TIMED(s, un, K_DER, st, un->set_derivatives(un->c, a->vr, 2, order, a->du));
         CHECK(s, a->unit, st, a->label);
     }
     return 0;
@@ -77,16 +87,67 @@ void core_reset_run(mgc_system *s) {
     core_next_point(s, 0); /* the first point is t0 itself */
 }
 
+/* one read of all the unit's slots (before the initial values propagate) */
+static int read_unit(mgc_system *s, int u) {
+    Unit *un = &s->units[u];
+    fmi2ValueReference vr[256], *vrs = vr;
+    int vars[256], *vv = vars, n = 0, first = -1, k, rc = 0, all_real = un->version == 2;
+    fmi2Status st;
+    for (k = 0; k < s->nslots; k++)
+        if (s->slot_unit[k] == u) {
+            if (first < 0) first = k;
+            n++;
+        }
+    if (!n) return 0;
+    if (n > 256) {
+        vrs = malloc((size_t)n * sizeof *vrs);
+        vv = malloc((size_t)n * sizeof *vv);
+        if (!vrs || !vv) {
+            free(vrs == vr ? NULL : vrs);
+            free(vv == vars ? NULL : vv);
+            return core_invalid(s, "out of memory");
+        }
+    }
+    for (k = 0; k < n; k++) {
+        vv[k] = s->slot_var[first + k];
+        vrs[k] = un->vars[vv[k]].vr;
+        if (un->vars[vv[k]].type != T_REAL) all_real = 0;
+    }
+    if (!core_unit_allows(un, UC_GET)) {
+        rc = core_out_of_order(s, u, all_real ? "fmi2GetReal" : "get");
+    } else if (all_real) {
+        TIMED(s, un, K_GET, st, un->get_real(un->c, vrs, (size_t)n, s->bus + first));
+        if (st > fmi2Warning) {
+            char *label = core_names_label("fmi2GetReal", un, vv, n);
+            rc = core_fmu_failed(s, u, st, label ? label : "fmi2GetReal");
+            free(label);
+        }
+    } else {
+        Calls calls;
+        rc = core_calls_build(s, u, vv, n, 0, &calls) ||
+             core_calls_get(s, u, &calls, s->bus + first, K_GET, s->t);
+        core_calls_free(&calls);
+    }
+    if (vrs != vr) free(vrs);
+    if (vv != vars) free(vv);
+    return rc ? -1 : 0;
+}
+
 int core_enter_init(mgc_system *s) {
     int u, i;
     fmi2Status st;
     core_reset_run(s);
     for (u = 0; u < s->nunits; u++) {
         Unit *un = &s->units[u];
-        ALLOWED(s, u, UC_SETUP, "fmi2SetupExperiment");
-        TIMED(s, un, K_SETUP, st,
-              un->setup_experiment(un->c, fmi2False, 0.0, s->t0, fmi2False, 0.0));
-        CHECK(s, u, st, "fmi2SetupExperiment");
+        const int v3 = un->version == 3;
+        if (!v3) {
+            ALLOWED(s, u, UC_SETUP, "fmi2SetupExperiment");
+            TIMED(s, un, K_SETUP, st,
+                  un->setup_experiment(un->c, fmi2False, 0.0, s->t0, fmi2False, 0.0));
+            CHECK(s, u, st, "fmi2SetupExperiment");
+        }
+        /* the start values (FMI 3.0: in the Instantiated state, an array element by a set of
+         * its whole array) */
         for (i = 0; i < s->nstarts; i++)
             if (s->starts[i].unit == u && core_apply_setop(s, &s->starts[i])) return -1;
         /* system FMU parameters and inputs set before initialization */
@@ -99,52 +160,61 @@ int core_enter_init(mgc_system *s) {
                 x->sent_integer = x->integer;
             }
         }
-        ALLOWED(s, u, UC_ENTER_INIT, "fmi2EnterInitializationMode");
-        TIMED(s, un, K_SETUP, st, un->enter_init(un->c));
-        CHECK(s, u, st, "fmi2EnterInitializationMode");
+        if (v3) {
+            ALLOWED(s, u, UC_ENTER_INIT, "fmi3EnterInitializationMode");
+            TIMED(s, un, K_SETUP, st,
+                  (fmi2Status)un->f3.enter_init(un->c, fmi3False, 0.0, s->t0, fmi3False, 0.0));
+            CHECK(s, u, st, "fmi3EnterInitializationMode");
+        } else {
+            ALLOWED(s, u, UC_ENTER_INIT, "fmi2EnterInitializationMode");
+            TIMED(s, un, K_SETUP, st, un->enter_init(un->c));
+            CHECK(s, u, st, "fmi2EnterInitializationMode");
+        }
         core_unit_after(s, u, UC_ENTER_INIT, st);
     }
     s->state = 3;
     /* the events at t0, then a plain read of everything (it sends nothing) */
     if (core_apply_due(s, s->t0)) return -1;
-    for (u = 0; u < s->nunits; u++) {
-        /* one get per unit of all its reads */
-        int n = 0, first = -1, k;
-        for (k = 0; k < s->nslots; k++)
-            if (s->slot_unit[k] == u) {
-                if (first < 0) first = k;
-                n++;
-            }
-        if (n) {
-            Unit *un = &s->units[u];
-            fmi2ValueReference vr[256], *vrs = vr;
-            int vars[256], *vv = vars;
-            char *label;
-            ALLOWED(s, u, UC_GET, "fmi2GetReal");
-            if (n > 256) {
-                vrs = malloc((size_t)n * sizeof *vrs);
-                vv = malloc((size_t)n * sizeof *vv);
-                if (!vrs || !vv) {
-                    free(vrs == vr ? NULL : vrs);
-                    free(vv == vars ? NULL : vv);
-                    return core_invalid(s, "out of memory");
-                }
-            }
-            for (k = 0; k < n; k++) {
-                vv[k] = s->slot_var[first + k];
-                vrs[k] = un->vars[vv[k]].vr;
-            }
-            TIMED(s, un, K_GET, st, un->get_real(un->c, vrs, (size_t)n, s->bus + first));
-            if (st > fmi2Warning) {
-                label = core_names_label("fmi2GetReal", un, vv, n);
-                core_fmu_failed(s, u, st, label ? label : "fmi2GetReal");
-                free(label);
-            }
-            if (vrs != vr) free(vrs);
-            if (vv != vars) free(vv);
-            if (st > fmi2Warning) return -1;
-        }
+    for (u = 0; u < s->nunits; u++)
+        if (read_unit(s, u)) return -1;
+    return 0;
+}
+
+/* a failure the unit did not report (its status st, the message given) */
+static int failed(mgc_system *s, int u, int st, const char *call, double t, const char *msg) {
+    return core_fmu_failed_at(s, u, st, call, t, msg);
+}
+
+/* FMI 3.0 Event Mode at t: fmi3UpdateDiscreteStates until no discrete state needs an update
+ * (at most MAX_EVENT_ITERATIONS calls), then fmi3EnterStepMode */
+static int update_discrete_states(mgc_system *s, int u, double t) {
+    Unit *un = &s->units[u];
+    fmi3Boolean need = fmi3False, term = fmi3False, nominals, values, defined;
+    fmi3Float64 next;
+    fmi2Status st;
+    int k;
+    char msg[128];
+    for (k = 0; k < MAX_EVENT_ITERATIONS; k++) {
+        ALLOWED(s, u, UC_UPDATE, "fmi3UpdateDiscreteStates");
+        TIMED(s, un, K_EVENT, st,
+              (fmi2Status)un->f3.update_discrete_states(un->c, &need, &term, &nominals, &values,
+                                                        &defined, &next));
+        if (st > fmi2Warning) return failed(s, u, st, "fmi3UpdateDiscreteStates", t, NULL);
+        if (term)
+            return failed(s, u, 0, "fmi3UpdateDiscreteStates", t,
+                          "the unit asked to terminate the simulation");
+        if (!need) break;
     }
+    if (k == MAX_EVENT_ITERATIONS) {
+        snprintf(msg, sizeof msg, "discreteStatesNeedUpdate still true after %d calls",
+                 MAX_EVENT_ITERATIONS);
+        return failed(s, u, 0, "fmi3UpdateDiscreteStates", t, msg);
+    }
+    ALLOWED(s, u, UC_ENTER_STEP, "fmi3EnterStepMode");
+    TIMED(s, un, K_EVENT, st, (fmi2Status)un->f3.enter_step_mode(un->c));
+    core_unit_after(s, u, UC_ENTER_STEP, st);
+    if (st > fmi2Warning) return failed(s, u, st, "fmi3EnterStepMode", t, NULL);
+    un->n_event_mode++;
     return 0;
 }
 
@@ -161,10 +231,19 @@ int core_exit_init(mgc_system *s) {
         if (evaluate(s, 0)) return -1;
     for (u = 0; u < s->nunits; u++) {
         Unit *un = &s->units[u];
-        ALLOWED(s, u, UC_EXIT_INIT, "fmi2ExitInitializationMode");
-        TIMED(s, un, K_SETUP, st, un->exit_init(un->c));
-        CHECK(s, u, st, "fmi2ExitInitializationMode");
-        core_unit_after(s, u, UC_EXIT_INIT, st);
+        if (un->version == 3) {
+            ALLOWED(s, u, UC_EXIT_INIT, "fmi3ExitInitializationMode");
+            TIMED(s, un, K_SETUP, st, (fmi2Status)un->f3.exit_init(un->c));
+            CHECK(s, u, st, "fmi3ExitInitializationMode");
+            core_unit_after(s, u, UC_EXIT_INIT, st);
+            /* with event mode the unit is in Event Mode now */
+            if (un->event_mode && update_discrete_states(s, u, s->t0)) return -1;
+        } else {
+            ALLOWED(s, u, UC_EXIT_INIT, "fmi2ExitInitializationMode");
+            TIMED(s, un, K_SETUP, st, un->exit_init(un->c));
+            CHECK(s, u, st, "fmi2ExitInitializationMode");
+            core_unit_after(s, u, UC_EXIT_INIT, st);
+        }
     }
     s->state = 4;
     if (evaluate(s, 1)) return -1;
@@ -172,6 +251,49 @@ int core_exit_init(mgc_system *s) {
 }
 
 int core_evaluate_now(mgc_system *s) { return evaluate(s, 1); }
+
+/* An FMI 3.0 unit's step from t to t + h (orchestrator.cosim.fmi.Unit3.step): through its
+ * events (Event Mode at eventHandlingNeeded) and early returns (the step goes on from
+ * lastSuccessfulTime with the inputs unchanged) until it reaches t + h */
+static int step3(mgc_system *s, int u, double t, double h) {
+    Unit *un = &s->units[u];
+    const double t_end = t + h, tol = 1e-12 * core_max(1.0, core_abs(t_end));
+    fmi3Boolean ehn, term, early;
+    fmi3Float64 last;
+    fmi2Status st;
+    char msg[160], when[40];
+    for (;;) {
+        double t_reached;
+        ehn = term = early = fmi3False;
+        last = t;
+        ALLOWED(s, u, UC_STEP, "fmi3DoStep");
+        TIMED(s, un, K_STEP, st,
+              (fmi2Status)un->f3.do_step(un->c, t, t_end - t, fmi3True, &ehn, &term, &early,
+                                         &last));
+        core_unit_after(s, u, UC_STEP, st); /* Discard: the step failed */
+        if (s->err_set) return -1;          /* a set in its Intermediate Update failed */
+        if (st > fmi2Warning) return failed(s, u, st, "fmi3DoStep", t, NULL);
+        if (term)
+            return failed(s, u, st, "fmi3DoStep", t, "the unit asked to terminate the simulation");
+        t_reached = early ? last : t_end;
+        if (ehn) {
+            if (!un->event_mode)
+                return failed(s, u, st, "fmi3DoStep", t, "eventHandlingNeeded without event mode");
+            ALLOWED(s, u, UC_ENTER_EVENT, "fmi3EnterEventMode");
+            TIMED(s, un, K_EVENT, st, (fmi2Status)un->f3.enter_event_mode(un->c));
+            core_unit_after(s, u, UC_ENTER_EVENT, st);
+            if (st > fmi2Warning) return failed(s, u, st, "fmi3EnterEventMode", t_reached, NULL);
+            if (update_discrete_states(s, u, t_reached)) return -1;
+        }
+        if (!early || t_reached >= t_end - tol) return 0;
+        if (!(t_reached > t) && !ehn) {
+            core_repr(t_reached, when, sizeof when);
+            snprintf(msg, sizeof msg, "returned early at %s without an event", when);
+            return failed(s, u, st, "fmi3DoStep", t, msg);
+        }
+        t = t_reached;
+    }
+}
 
 int core_step(mgc_system *s) {
     double t_next = core_next_point(s, 0), h;
@@ -181,6 +303,10 @@ int core_step(mgc_system *s) {
     h = t_next - s->t;
     for (u = 0; u < s->nunits; u++) {
         Unit *un = &s->units[u];
+        if (un->version == 3) {
+            if (step3(s, u, s->t, h)) return -1;
+            continue;
+        }
         ALLOWED(s, u, UC_STEP, "fmi2DoStep");
         TIMED(s, un, K_STEP, st, un->do_step(un->c, s->t, h, fmi2True));
         core_unit_after(s, u, UC_STEP, st); /* fmi2Discard: the step failed */

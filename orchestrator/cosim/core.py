@@ -3,12 +3,17 @@ compiled engine.
 
 The core is one shared library, ``mgcore.so``, built with the FMUs and installed beside them
 (:func:`library_path`; its sources in :func:`sources_dir`).  It is the binary of every system
-FMU (the FMI 2.0 API, reading ``resources/system.txt``) and has a small C API of its own,
-which :func:`run_compiled` uses: the engine behind ``Master(engine="compiled")``.
+FMU (the FMI 2.0 and FMI 3.0 APIs, reading ``resources/system.txt``) and has a small C API of
+its own, which :func:`run_compiled` uses: the engine behind ``Master(engine="compiled")``.
+It takes what the Python engine takes: FMI 2.0 and FMI 3.0 Co-Simulation units, Real /
+Integer / Boolean connections, records and events, FMI 3.0 arrays, event mode with early
+return, Intermediate Update for rotating inputs, the Jacobi record points
+(``docs/ssp-run.md``).
 
 Set-up stays in Python and reaches the core as data (:func:`describe`): the units' variables
 with the input dependencies of their outputs (``ModelStructure``), start values, connections
-with their delays, events, the time signals evaluated on the run's communication points,
+(FMI 3.0: each array's element and the array's start values), connections with their
+delays, events, the time signals evaluated on the run's communication points,
 and, for a link with jitter or loss (or a delay that is not a multiple of the step), the
 arrival time of every packet, drawn from the link's seeded generator.  The core plans the
 FMI calls of a communication point itself, as the Python engine does (an algebraic loop is an
@@ -42,6 +47,7 @@ import pandas as pd
 
 from orchestrator.cosim import fmus
 from orchestrator.cosim.delays import LinkModel
+from orchestrator.cosim.fmi import _parse_start
 from orchestrator.cosim.system import (
     Component,
     Connection,
@@ -53,9 +59,11 @@ from orchestrator.cosim.system import (
     SimulationError,
     UnitInfo,
     check_connections,
+    default_record,
     feedthrough_inputs,
     unit_info,
 )
+from orchestrator.cosim.units import CONNECTABLE
 
 __all__ = [
     "LIBRARY",
@@ -66,8 +74,6 @@ __all__ = [
     "describe",
     "CoreSystem",
     "CoreError",
-    "NotInCore",
-    "refuse_unsupported",
     "run_compiled",
     "PROFILE_KINDS",
 ]
@@ -176,6 +182,7 @@ def _lib() -> ctypes.CDLL:
         "mgc_timer_cost": (dbl, []),
         "mgc_units": (c_int, [p]),
         "mgc_unit_name": (ctypes.c_char_p, [p, c_int]),
+        "mgc_unit_counts": (c_int, [p, c_int, ctypes.POINTER(c_long), ctypes.POINTER(c_long)]),
     }
     for name, (res, args) in sig.items():
         fn = getattr(lib, name)
@@ -209,18 +216,72 @@ _TYPES = {
 
 
 def _vtype(v) -> str:
+    """The description's type of an FMI 2.0 variable (an Enumeration is read as an Integer)."""
     return _TYPES.get(v.type, "String")
 
 
-def _value(v, value) -> str:
-    t = _vtype(v)
-    if t == "Real":
+def _kind(info: UnitInfo, el) -> str:
+    """The description's type of an element: its kind (FMI 3.0 Float64 is Real, Int32 is
+    Integer), ``String`` for a type the core neither sets nor reads."""
+    if info.fmi_version == 2:
+        return _vtype(el.variable)
+    return el.kind if el.kind in CONNECTABLE else "String"
+
+
+def _value(kind: str, name: str, value) -> str:
+    if kind == "Real":
         return _real(value)
-    if t == "Boolean":
+    if kind == "Boolean":
         return "1" if bool(value) else "0"
-    if t == "Integer":
+    if kind == "Integer":
         return str(int(value))
-    raise ValueError(f"{v.name}: String values are not supported")
+    raise ValueError(f"{name}: only Real, Integer and Boolean values can be set")
+
+
+def _element(infos: dict, component: str, name: str):
+    """(element, description type) of a component's element (``x[i,j]`` names the element
+    ``x[k]``); ValueError naming the component if it has none."""
+    info = infos[component]
+    el = info.element(component, name)
+    return el, _kind(info, el)
+
+
+def _unit_lines(name: str, info: UnitInfo, folder: str) -> list[str]:
+    """The unit line and a var line per element (FMI 3.0: an array line before the elements
+    of each array: its start values are what the elements it does not set keep)."""
+    md = info.md
+    out = [f"unit {_tok(name)} {_tok(folder)} {_tok(md.coSimulation.modelIdentifier)} "]
+    if info.fmi_version == 2:
+        out[0] += _tok(md.guid)
+        for v in md.modelVariables:
+            caus = v.causality or "local"
+            var = v.variability or ("continuous" if v.type == "Real" else "discrete")
+            line = f"var {_tok(name)} {_tok(v.name)} {v.valueReference} {_vtype(v)} {caus} {var}"
+            deps = feedthrough_inputs(md, v.name) if caus == "output" else None
+            if deps is None:
+                line += " -1"
+            else:
+                line += f" {len(deps)}" + "".join(f" {_tok(d)}" for d in sorted(deps))
+            out.append(line)
+        return out
+    caps = info.caps
+    flags = [f for f, on in (("event_mode", caps.event_mode),
+                             ("intermediate_update", caps.intermediate_update)) if on]  # fmt: skip
+    out[0] += f"{_tok(md.instantiationToken or md.guid)} 3" + "".join(f" {f}" for f in flags)
+    for el in info.elements.values():
+        kind = _kind(info, el)
+        array = bool(getattr(el.variable, "shape", None)) and kind != "String"
+        if array and el.index == 0:
+            start = " ".join(_value(kind, el.name, x) for x in _parse_start(el).tolist())
+            out.append(f"array {_tok(name)} {el.vr} {kind} {el.size} {start}")
+        line = f"var {_tok(name)} {_tok(el.name)} {el.vr} {kind} {el.causality} {el.variability}"
+        deps = info.depends_on(el.name) if el.causality == "output" else None
+        if deps is None:
+            line += " -1"
+        else:
+            line += f" {len(deps)}" + "".join(f" {_tok(d)}" for d in sorted(deps))
+        out.append(line + (f" {el.index + 1}" if array else ""))
+    return out
 
 
 @dataclass(frozen=True)
@@ -271,6 +332,7 @@ def describe(
     link_delay: float | None = None,
     unit_dirs: dict[str, str] | None = None,
     infos: dict[str, UnitInfo] | None = None,
+    record_point: str = "mixed",
 ) -> tuple[str, bytes]:
     """The core's description of a system.
 
@@ -304,6 +366,8 @@ def describe(
         extracted the FMU to.
     infos : dict, optional
         Component name -> :class:`~orchestrator.cosim.system.UnitInfo` (read when missing).
+    record_point : {"mixed", "before-inputs", "after-inputs"}
+        Where the Jacobi ordering records (:class:`~orchestrator.cosim.master.Master`).
 
     Returns
     -------
@@ -314,15 +378,32 @@ def describe(
     Raises
     ------
     ValueError
-        For an FMU that cannot be read, an event of mixed types or a String value; the core
-        checks everything else when it reads the description.
+        For an FMU that cannot be read, an unknown element, an event of mixed types, a value
+        of a type other than Real, Integer and Boolean, a rotating input an FMI 3.0 unit does
+        not declare for Intermediate Update; the core checks everything else when it reads
+        the description.
     """
     infos = dict(infos or {})
     for c in components:
         if c.name not in infos:
             infos[c.name] = unit_info(c.name, c.fmu)
     check_connections(connections, infos)
-    refuse_unsupported(components, connections, record, infos)
+    _check_rotating(rotating_inputs, infos)
+    if record is None:
+        record = default_record(components, infos)
+    for comp, var in record:
+        if comp in infos:
+            el = infos[comp].element(comp, var)
+            if el.kind not in CONNECTABLE:
+                raise ValueError(
+                    f"record: {comp}.{var} is a {el.type} (Real/Float64, Integer/Int32 and "
+                    "Boolean values can be recorded)"
+                )
+
+    def elem(comp: str, var: str) -> str:
+        """The element's name as the core knows it (``x[k]`` for ``x[i,j]``)."""
+        return infos[comp].element(comp, var).name if comp in infos else var
+
     out = ["mgcosim-system 1", f"name {_tok(name)}"]
     if guid:
         out.append(f"guid {_tok(guid)}")
@@ -332,6 +413,8 @@ def describe(
         f"start_time {_real(start_time)}",
         f"decimation {int(decimation)}",
     ]
+    if record_point != "mixed":
+        out.append(f"record_point {record_point}")
     if stop_time is not None:
         out.append(f"stop_time {_real(stop_time)}")
     if link_delay is None and deliveries:
@@ -340,46 +423,32 @@ def describe(
         out.append(f"link_delay {_real(link_delay)}")
     for c in components:
         info = infos[c.name]
-        folder = (unit_dirs or {}).get(c.name, info.unzip)
-        cs = info.md.coSimulation
-        out.append(
-            f"unit {_tok(c.name)} {_tok(folder)} {_tok(cs.modelIdentifier)} {_tok(info.md.guid)}"
-        )
-        for v in info.md.modelVariables:
-            caus = v.causality or "local"
-            var = v.variability or ("continuous" if v.type == "Real" else "discrete")
-            line = f"var {_tok(c.name)} {_tok(v.name)} {v.valueReference} {_vtype(v)} {caus} {var}"
-            deps = feedthrough_inputs(info.md, v.name) if caus == "output" else None
-            if deps is None:
-                line += " -1"
-            else:
-                line += f" {len(deps)}" + "".join(f" {_tok(d)}" for d in sorted(deps))
-            out.append(line)
+        out += _unit_lines(c.name, info, (unit_dirs or {}).get(c.name, info.unzip))
     for c in components:
-        info = infos[c.name]
         for k, value in c.start.items():
-            v = info.var(c.name, k)
-            out.append(f"start {_tok(c.name)} {_tok(k)} {_value(v, value)}")
+            el, kind = _element(infos, c.name, k)
+            out.append(f"start {_tok(c.name)} {_tok(el.name)} {_value(kind, k, value)}")
     for c in connections:
         fields, _ = _link_line(c, step)
         out.append(
-            f"connect {_tok(c.src)} {_tok(c.src_var)} {_tok(c.dst)} {_tok(c.dst_var)} {fields}"
+            f"connect {_tok(c.src)} {_tok(elem(c.src, c.src_var))} {_tok(c.dst)} "
+            f"{_tok(elem(c.dst, c.dst_var))} {fields}"
         )
     blob = bytearray()
     for sig, t, v in signals:
         t = np.ascontiguousarray(t, dtype="<f8")
         v = np.ascontiguousarray(v, dtype="<f8")
-        out.append(f"signal {_tok(sig.component)} {_tok(sig.variable)} {len(t)} {len(blob)}")
+        var = elem(sig.component, sig.variable)
+        out.append(f"signal {_tok(sig.component)} {_tok(var)} {len(t)} {len(blob)}")
         blob += t.tobytes() + v.tobytes()
     for r in rotating_inputs:
+        rc, rv = r.rate_source
         out.append(
-            f"rotate {_tok(r.component)} {_tok(r.re)} {_tok(r.im)} "
-            f"{_tok(r.rate_source[0])} {_tok(r.rate_source[1])} {_real(r.omega_b)}"
+            f"rotate {_tok(r.component)} {_tok(elem(r.component, r.re))} "
+            f"{_tok(elem(r.component, r.im))} {_tok(rc)} {_tok(elem(rc, rv))} {_real(r.omega_b)}"
         )
-    if record is None:
-        record = default_record(components, infos)
     for comp, var in record:
-        out.append(f"record {_tok(comp)} {_tok(var)}")
+        out.append(f"record {_tok(comp)} {_tok(elem(comp, var))}")
     for e in sorted(events):
         out.append(f"event {_real(e.time)} " + _setop(e, infos))
     for d in deliveries:
@@ -391,12 +460,13 @@ def describe(
             out.append("devent " + _setop(e, infos))
     for x in exposed:
         if x.kind == "output":
-            out.append(f"output {x.vr} {_tok(x.name)} {_tok(x.component)} {_tok(x.variable)}")
+            var = elem(x.component, x.variable)
+            out.append(f"output {x.vr} {_tok(x.name)} {_tok(x.component)} {_tok(var)}")
         elif x.kind in ("input", "parameter"):
-            v = infos[x.component].var(x.component, x.variable)
+            el, kind = _element(infos, x.component, x.variable)
             out.append(
                 f"{x.kind} {x.vr} {_tok(x.name)} {_tok(x.component)} "
-                f"{_tok(x.variable)} {_value(v, x.start)}"
+                f"{_tok(el.name)} {_value(kind, x.variable, x.start)}"
             )
         elif x.kind == "delay":
             out.append(f"sysparam {x.vr} {_tok(x.name)} delay {int(x.connection)}")
@@ -405,65 +475,39 @@ def describe(
     return "\n".join(out) + "\n", bytes(blob)
 
 
-class NotInCore(ValueError):
-    """The system has what the core does not take yet; the Python engine runs it."""
-
-
-def refuse_unsupported(components, connections, record, infos: dict[str, UnitInfo]) -> None:
-    """Refuse what the core cannot run yet, naming it: FMI 3.0 units, and connections or
-    records of Integer or Boolean values.
-
-    Raises
-    ------
-    NotInCore
-        The message names the unit, connection or record and says that
-        ``engine="python"`` runs the system.
-    """
-    tail = ': the compiled engine does not take it yet; engine="python" runs this system'
-    for c in components:
-        info = infos[c.name]
-        if info.fmi_version != 2:
-            raise NotInCore(f"component {c.name}: {Path(info.path).name} is FMI 3.0{tail}")
-    for c in connections:
-        for who, var in ((c.src, c.src_var), (c.dst, c.dst_var)):
-            el = infos[who].elements.get(var) if who in infos else None
-            if el is not None and el.kind != "Real":
-                raise NotInCore(
-                    f"connection {c.src}.{c.src_var} -> {c.dst}.{c.dst_var} carries "
-                    f"{el.kind} values{tail}"
+def _check_rotating(rotating_inputs, infos: dict[str, UnitInfo]) -> None:
+    """An FMI 3.0 unit takes a rotating input through Intermediate Update: both inputs must
+    be declared for it (the Python engine's words, orchestrator.cosim.master._Rotate)."""
+    for r in rotating_inputs:
+        info = infos.get(r.component)
+        if info is None or info.fmi_version != 3:
+            continue
+        for n in (r.re, r.im):
+            declared = info.element(r.component, n).intermediate_update
+            if not (info.caps.intermediate_update and declared):
+                raise ValueError(
+                    f"rotating input {r.component}.{n}: an FMI 3.0 unit takes it through "
+                    "Intermediate Update (providesIntermediateUpdate and the input's "
+                    'intermediateUpdate="true"), which this unit does not declare'
                 )
-    for who, var in record or ():
-        el = infos[who].elements.get(var) if who in infos else None
-        if el is not None and el.kind in ("Integer", "Boolean"):
-            raise NotInCore(f"record {who}.{var} is an {el.kind}{tail}")
 
 
 def _setop(e: Event, infos: dict[str, UnitInfo]) -> str:
     """``unit type n var value ...`` of an event."""
     values = e.variable if isinstance(e.variable, dict) else {e.variable: e.value}
     if e.component in infos:
-        info = infos[e.component]
-        types = {_vtype(info.var(e.component, n)) for n in values}
+        found = {n: _element(infos, e.component, n) for n in values}
+        types = {kind for _, kind in found.values()}
         if len(types) != 1:
             raise ValueError(f"{e.component}: one event sets variables of types {sorted(types)}")
         vtype = types.pop()
         items = " ".join(
-            f"{_tok(n)} {_value(info.var(e.component, n), x)}" for n, x in values.items()
+            f"{_tok(el.name)} {_value(kind, n, values[n])}" for n, (el, kind) in found.items()
         )
     else:  # the core names the unknown component
         vtype = "Real"
         items = " ".join(f"{_tok(n)} 0.0" for n in values)
     return f"{_tok(e.component)} {vtype} {len(values)} {items}"
-
-
-def default_record(components: Sequence[Component], infos: dict[str, UnitInfo]):
-    """Every Real output of every component, in declaration order."""
-    return [
-        (c.name, v.name)
-        for c in components
-        for v in infos[c.name].md.modelVariables
-        if v.causality == "output" and v.type == "Real"
-    ]
 
 
 # ------------------------------------------------------------------ the handle
@@ -591,6 +635,18 @@ class CoreSystem:
             msg.value.decode(errors="replace"),
         )
 
+    def counts(self) -> dict:
+        """Per FMI 3.0 unit, its event-mode entries and Intermediate Update callbacks (as
+        :attr:`orchestrator.cosim.system.Result.counts`)."""
+        ev, iu = ctypes.c_long(), ctypes.c_long()
+        out = {}
+        for u in range(self._lib.mgc_units(self._h)):
+            version = self._lib.mgc_unit_counts(self._h, u, ctypes.byref(ev), ctypes.byref(iu))
+            if version == 3:
+                name = self._lib.mgc_unit_name(self._h, u).decode()
+                out[name] = {"event_mode": ev.value, "intermediate_updates": iu.value}
+        return out
+
     def profile(self) -> dict:
         """Seconds and calls inside the unit FMUs' calls: ``{"floor_s", "raw_s", "timer_s",
         "calls", "units": {name: {kind: (seconds, calls)}}}``.
@@ -657,6 +713,7 @@ def run_compiled(
     progress: bool = False,
     profile: bool = False,
     notes: dict | None = None,
+    record_point: str = "mixed",
 ) -> Result:
     """Run a system with the compiled core (what ``Master(engine="compiled").run`` does).
 
@@ -692,6 +749,7 @@ def run_compiled(
         start_time=start_time,
         stop_time=stop_time,
         infos=infos,
+        record_point=record_point,
     )
     needs_grid = bool(signals) or any(_link_line(c, step)[1] for c in connections)
     text, _ = describe(**common)
@@ -730,6 +788,7 @@ def run_compiled(
         error = core.error() if rc == _FMU_ERROR else None
         times, values = core.rows()
         steps = core.steps
+        counts = core.counts()
         prof = core.profile() if profile else None
         if prof is not None:
             # the wall time of the set-up (description to the first row) and of the steps
@@ -740,4 +799,5 @@ def run_compiled(
     data = pd.DataFrame(values, index=pd.Index(times, name="time"), columns=cols)
     result = Result(data, error, steps, _time.perf_counter() - wall, dict(notes or {}))
     result.profile = prof
+    result.counts = counts
     return result

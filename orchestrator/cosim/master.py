@@ -25,9 +25,10 @@ Two engines, one algorithm (DESIGN.md section 8):
     binaries and does the whole step loop; set-up stays here and reaches it as data.
 ``"python"``
     The loop below, on fmpy's raw ctypes functions with pre-allocated buffers
-    (:mod:`orchestrator.cosim.fmi`): the reference, and for what the core cannot take yet
-    (FMI 3.0 units, Integer and Boolean connections, Jacobi record points; see
-    ``docs/ssp-run.md``).
+    (:mod:`orchestrator.cosim.fmi`): the reference.
+
+Both take FMI 2.0 and FMI 3.0 units, Real, Integer and Boolean connections, FMI 3.0 event
+mode and Intermediate Update, and the three Jacobi record points (``docs/ssp-run.md``).
 
 Both make the same FMI calls with the same values in the same order, so their results
 agree to the last bit (``tests/cosim/test_engines.py``).  The data types live in
@@ -266,7 +267,7 @@ class Master:
         every other value after; "before-inputs": every value before the inputs at t are set
         (what libcosim's observers sample); "after-inputs": every value after (what Ecos
         samples).  The coupling is the same; only a direct-feedthrough output differs, as
-        it depends on the inputs it is read after.  Python engine only.
+        it depends on the inputs it is read after.
 
     Examples
     --------
@@ -307,11 +308,6 @@ class Master:
             raise ValueError(f"record_point = {record_point!r} must be one of {RECORD_POINTS}")
         if record_point != "mixed" and ordering != "jacobi":
             raise ValueError(f"record_point = {record_point!r} applies to the Jacobi ordering")
-        if record_point != "mixed" and engine == "compiled":
-            raise core.NotInCore(
-                f"record_point = {record_point!r}: the compiled engine does not take it yet; "
-                'engine="python" runs this system'
-            )
         self.record_point = record_point
         if decimation < 1:
             raise ValueError(f"decimation = {decimation!r} must be >= 1")
@@ -591,6 +587,7 @@ class Master:
                 progress=self.progress,
                 profile=self.profile,
                 notes=self.notes,
+                record_point=self.record_point,
             )
         else:
             result = self._run_python(stop_time, events, start_time)
@@ -617,6 +614,7 @@ class Master:
                 self.decimation,
                 signals=[(s, np.zeros(1), np.zeros(1)) for s in self.signals],
                 rotating_inputs=self.rotating_inputs,
+                record_point=self.record_point,
             )
             with core.CoreSystem(text, blob) as cs:
                 return cs.plan()

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from orchestrator.cosim import core, interop, ssp, units
+from orchestrator.cosim import interop, ssp, units
 from orchestrator.cosim.master import ENGINES, ORDERINGS, Master
 from orchestrator.cosim.system import Result, check_connections
 from orchestrator.cosim.units import CONNECTABLE
@@ -146,12 +146,11 @@ def run_ssp(
     stop, step : float, optional
         Default: the SSD's ``DefaultExperiment`` stop time and its fixed-step annotation.
     engine : {"compiled", "python"}, optional
-        Default: the compiled core when it takes the system, else the Python engine.
+        Default: the compiled core (it takes every system the Python engine takes).
     ordering : {"feedthrough", "jacobi"}
     progress : bool
     record_point : {"mixed", "before-inputs", "after-inputs"}
-        Where the Jacobi ordering records (:class:`~orchestrator.cosim.master.Master`);
-        another than "mixed" runs on the Python engine.
+        Where the Jacobi ordering records (:class:`~orchestrator.cosim.master.Master`).
 
     Returns
     -------
@@ -186,22 +185,8 @@ def run_ssp(
         dropped = [e for e in events if not (system.start_time <= e.time <= t1)]
         events = [e for e in events if system.start_time <= e.time <= t1]
         record = _record(system, infos)
-        real = [(c, v) for c, v in record if infos[c].elements[v].kind == "Real"]
-        if engine is None and record_point != "mixed":
-            engine = "python"
         if engine is None:
-            try:
-                core.refuse_unsupported(system.components, system.connections, real, infos)
-                engine = "compiled"
-            except core.NotInCore:
-                engine = "python"
-        # the compiled core records Reals; the Integer and Boolean outputs it leaves out
-        # are listed in the summary
-        not_recorded = (
-            [] if engine == "python" else [f"{c}.{v}" for c, v in record if (c, v) not in real]
-        )
-        if engine == "compiled":
-            record = real
+            engine = "compiled"
         master = Master(
             system.components,
             system.connections,
@@ -235,7 +220,6 @@ def run_ssp(
         "stop_time_s": t1,
         "events": len(events),
         "events_after_stop": len(dropped),
-        "not_recorded": not_recorded,
         "steps": result.steps,
         "wall_time_s": result.wall_time,
         "total_time_s": total,
@@ -264,12 +248,6 @@ def run_ssp(
         "| FMU floor (time inside the units' calls) | "
         + (f"{floor:.4g} s |" if floor is not None else "not measured by the Python engine |"),
     ]
-    if not_recorded:
-        lines += [
-            "",
-            f"Not recorded by the compiled engine (Integer/Boolean): {', '.join(not_recorded)} "
-            "(--engine python records them).",
-        ]
     if result.error:
         lines += ["", f"**The run failed:** {result.error}"]
     (out / "metrics.md").write_text("\n".join(lines) + "\n")

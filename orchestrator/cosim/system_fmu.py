@@ -1,16 +1,24 @@
-"""A whole co-simulation system as one FMI 2.0 Co-Simulation FMU (a *system FMU*).
+"""A whole co-simulation system as one FMI 2.0 or FMI 3.0 Co-Simulation FMU (a *system FMU*).
 
-The FMU holds the unit FMUs unpacked in ``resources/units/<name>/``, the system description
-of the compiled core (:mod:`orchestrator.cosim.core`) in ``resources/system.txt`` and the time
-signals in ``resources/signals.bin``; its binary is the core library itself and its sources
-are the core's C sources (a source-code FMU: ``fmpy compile`` rebuilds the binary).  An
-importer that only calls ``fmi2DoStep`` at its own step gets the master's algorithm inside:
-the orderings, the input extrapolation, the per-connection delays and the events at their
-exact times, on the internal step h.
+The FMU holds the unit FMUs (FMI 2.0 or 3.0, in any mix) unpacked in
+``resources/units/<name>/``, the system description of the compiled core
+(:mod:`orchestrator.cosim.core`) in ``resources/system.txt`` and the time signals in
+``resources/signals.bin``; its binary is the core library itself (which has both API
+layers) and its sources are the core's C sources (a source-code FMU: ``fmpy compile``
+rebuilds the binary, from ``SourceFiles`` in FMI 2.0 and ``sources/buildDescription.xml`` in
+FMI 3.0).  An importer that only calls ``fmi2DoStep`` / ``fmi3DoStep`` at its own step gets
+the master's algorithm inside: the orderings, the input extrapolation, the per-connection
+delays and the events at their exact times, on the internal step h.
 
-Variables of a system FMU (value references from 1, in this order):
+A unit whose binary needs libpython (a pythonfmu FMU: it leaves libpython's symbols
+undefined) cannot be inside: an importer loads the system FMU without Python.  The compiled
+engine hosts such a unit, in a Python process.
 
-- outputs: Real outputs of the units, named ``unit.variable``;
+Variables of a system FMU (value references from 1, in this order; FMI 3.0 adds ``time``,
+the independent variable, with value reference 0):
+
+- outputs: Real outputs of the units, named ``unit.variable`` (``unit.x[k]`` for an element
+  of an FMI 3.0 array; ``unit.x[i,j]`` when the name given was that);
 - inputs: unit inputs, forwarded to the unit (when they change) at the next communication
   point; outputs do not depend on them directly (they change with the next ``fmi2DoStep``);
 - parameters: unit parameters, forwarded likewise (tunable ones during the run too);
@@ -22,9 +30,10 @@ Variables of a system FMU (value references from 1, in this order):
   A change applies to the values sent after it; each value keeps the delay it was sent with.
 
 The importer's step H must be a multiple of h (it may change from step to step:
-``canHandleVariableCommunicationStepSize="true"``); another H is refused with fmi2Error, and
-so is a step past the stop time (``fmi2SetupExperiment``'s, else the description's), whose
-last step may be shorter.  fmus/core/README.md defines the FMU's time and delays.
+``canHandleVariableCommunicationStepSize="true"``); another H is refused with fmi2Error /
+fmi3Error, and so is a step past the stop time (``fmi2SetupExperiment``'s or
+``fmi3EnterInitializationMode``'s, else the description's), whose last step may be shorter.
+fmus/core/README.md defines the FMU's time, delays and FMI 3.0 state machine.
 
 Examples
 --------
@@ -42,6 +51,7 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
+import struct
 import tempfile
 import uuid
 import zipfile
@@ -50,6 +60,7 @@ from pathlib import Path
 from xml.sax.saxutils import escape, quoteattr
 
 from orchestrator.cosim import core
+from orchestrator.cosim.fmi import _parse_start
 from orchestrator.cosim.system import (
     Component,
     Connection,
@@ -61,34 +72,64 @@ from orchestrator.cosim.system import (
     unit_info,
 )
 
-__all__ = ["write_system_fmu", "PLATFORM"]
+__all__ = ["write_system_fmu", "PLATFORM", "PLATFORM3", "FMI_VERSIONS"]
 
+_X86 = os.uname().machine in ("x86_64", "AMD64")
 #: the FMI 2.0 platform folder of the binary
-PLATFORM = "linux64" if os.uname().machine in ("x86_64", "AMD64") else "aarch64-linux"
+PLATFORM = "linux64" if _X86 else "aarch64-linux"
+#: the FMI 3.0 platform folder of the binary
+PLATFORM3 = "x86_64-linux" if _X86 else "aarch64-linux"
+#: the API versions a system FMU can have
+FMI_VERSIONS = (2, 3)
+#: the XML type of a kind, per FMI version
+_XML_TYPES = {2: {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean"},
+              3: {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}}  # fmt: skip
 
 
-def _start(info, component: Component, name: str):
-    """The start value of a unit variable: the component's, else the unit's own."""
-    v = info.var(component.name, name)
-    if name in component.start:
-        value = component.start[name]
-    else:
-        value = v.start
-    if v.type == "Boolean":
+def _start(info, component: Component, el, kind: str):
+    """The start value of a unit's element: the component's (by the element's name or the
+    name given), else the unit's own."""
+    given = {info.element(component.name, k).name: v for k, v in component.start.items()}
+    value = given[el.name] if el.name in given else _parse_start(el)[el.index].item()
+    if kind == "Boolean":
         if isinstance(value, str):
             return value.strip().lower() in ("true", "1")
         return bool(value)
-    if v.type in ("Integer", "Enumeration"):
-        return int(float(value)) if value is not None else 0
-    return float(value) if value is not None else 0.0
+    if kind == "Integer":
+        return int(float(value))
+    return float(value)
 
 
-def _xml_value(vtype: str, value) -> str:
-    if vtype == "Boolean":
+def _xml_value(kind: str, value) -> str:
+    if kind == "Boolean":
         return "true" if value else "false"
-    if vtype == "Integer":
+    if kind == "Integer":
         return str(int(value))
     return repr(float(value))
+
+
+def _undefined_python_symbols(binary: Path) -> list[str]:
+    """The libpython symbols (``Py...``, ``_Py...``) an ELF shared library leaves undefined
+    (its dynamic symbol table); [] for a file that is not a 64-bit little-endian ELF."""
+    data = binary.read_bytes()
+    if data[:4] != b"\x7fELF" or data[4] != 2 or data[5] != 1:
+        return []
+    (shoff,) = struct.unpack_from("<Q", data, 0x28)
+    shentsize, shnum = struct.unpack_from("<HH", data, 0x3A)
+    sections = [struct.unpack_from("<IIQQQQIIQQ", data, shoff + k * shentsize)
+                for k in range(shnum)]  # fmt: skip
+    out = []
+    for _name, kind, _flags, _addr, off, size, link, _info, _align, entsize in sections:
+        if kind != 11 or not entsize:  # SHT_DYNSYM
+            continue
+        strtab = sections[link][4]
+        for k in range(size // entsize):
+            st_name, _st_info, _other, shndx = struct.unpack_from("<IBBH", data, off + k * entsize)
+            end = data.index(b"\0", strtab + st_name)
+            name = data[strtab + st_name : end].decode(errors="replace")
+            if shndx == 0 and name.lstrip("_").startswith("Py"):
+                out.append(name)
+    return out
 
 
 def write_system_fmu(
@@ -112,6 +153,7 @@ def write_system_fmu(
     name: str = "system",
     model_identifier: str = "mgcosim_system",
     description: str = "",
+    fmi_version: int = 2,
 ) -> Path:
     """Write a system FMU.
 
@@ -133,6 +175,10 @@ def write_system_fmu(
         of [start_time, stop_time] (required when there are signals), and hold their last
         value after it.
     name, model_identifier, description : str
+    fmi_version : {2, 3}
+        The system FMU's API: FMI 2.0 (``modelDescription.xml`` with ``SourceFiles``) or
+        FMI 3.0 (``instantiationToken``, Float64/Int32/Boolean variables and ``time``,
+        ``sources/buildDescription.xml``).  The units inside keep their own versions.
 
     Returns
     -------
@@ -142,9 +188,11 @@ def write_system_fmu(
     Raises
     ------
     ValueError
-        For an unknown component or variable, a bad causality, or a description the core
-        refuses (its message names the field).
+        For an unknown component or variable, a bad causality or type, a unit that needs
+        libpython, or a description the core refuses (its message names the field).
     """
+    if fmi_version not in FMI_VERSIONS:
+        raise ValueError(f"fmi_version = {fmi_version!r} must be one of {FMI_VERSIONS}")
     out = Path(out)
     comps = {c.name: c for c in components}
     infos = {c.name: unit_info(c.name, c.fmu) for c in components}
@@ -152,45 +200,57 @@ def write_system_fmu(
     xml_vars: list[str] = []
     vr = 1
 
-    def unit_var(comp: str, var: str, what: str):
+    def unit_element(comp: str, var: str, what: str):
         if comp not in comps:
             raise ValueError(f"{what} {comp}.{var}: unknown component {comp!r}")
-        return infos[comp].var(comp, var)
+        el = infos[comp].element(comp, var)
+        return el, core._kind(infos[comp], el)
 
-    def add_xml(name, causality, variability, vtype, desc, start=None, initial=None):
-        attrs = f'name={quoteattr(name)} valueReference="{vr}"'
+    def add_xml(name, causality, variability, kind, desc, start=None, initial=None, ref=None):
+        vtype = _XML_TYPES[fmi_version][kind]
+        attrs = f'name={quoteattr(name)} valueReference="{vr if ref is None else ref}"'
         if desc:
             attrs += f" description={quoteattr(desc)}"
         attrs += f' causality="{causality}" variability="{variability}"'
         if initial:
             attrs += f' initial="{initial}"'
-        inner = f"<{vtype}/>" if start is None else f'<{vtype} start="{_xml_value(vtype, start)}"/>'
-        xml_vars.append(f"    <ScalarVariable {attrs}>\n      {inner}\n    </ScalarVariable>")
+        value = "" if start is None else f' start="{_xml_value(kind, start)}"'
+        if fmi_version == 3:
+            xml_vars.append(f"    <{vtype} {attrs}{value}/>")
+        else:
+            xml_vars.append(
+                f"    <ScalarVariable {attrs}>\n      <{vtype}{value}/>\n    </ScalarVariable>"
+            )
 
+    if fmi_version == 3:  # FMI 3.0 requires the independent variable
+        exposed.append(core.Exposed(0, "time", "time"))
+        add_xml("time", "independent", "continuous", "Real", "simulation time [s]", ref=0)
     for comp, var in outputs:
-        v = unit_var(comp, var, "output")
-        if v.type != "Real":
+        el, kind = unit_element(comp, var, "output")
+        if kind != "Real":
             raise ValueError(f"output {comp}.{var} is not a Real")
         exposed.append(core.Exposed(vr, f"{comp}.{var}", "output", comp, var))
-        add_xml(f"{comp}.{var}", "output", "continuous", "Real", v.description)
+        add_xml(f"{comp}.{var}", "output", "continuous", "Real", el.variable.description)
         vr += 1
     output_index = list(range(1, vr))
-    for kind, items in (("input", inputs), ("parameter", parameters)):
+    for what, items in (("input", inputs), ("parameter", parameters)):
         for comp, var in items:
-            v = unit_var(comp, var, kind)
-            if kind == "input" and v.causality != "input":
+            el, kind = unit_element(comp, var, what)
+            if what == "input" and el.causality != "input":
                 raise ValueError(f"input {comp}.{var} is not an input of its unit")
-            if kind == "parameter" and v.causality != "parameter":
+            if what == "parameter" and el.causality != "parameter":
                 raise ValueError(f"parameter {comp}.{var} is not a parameter of its unit")
-            start = _start(infos[comp], comps[comp], var)
-            vtype = "Integer" if v.type == "Enumeration" else v.type
-            exposed.append(core.Exposed(vr, f"{comp}.{var}", kind, comp, var, start))
-            if kind == "input":
-                varia = "continuous" if vtype == "Real" else "discrete"
-                add_xml(f"{comp}.{var}", "input", varia, vtype, v.description, start)
+            if kind not in _XML_TYPES[2]:
+                raise ValueError(f"{what} {comp}.{var} is a {el.type}: not Real, Integer, Boolean")
+            start = _start(infos[comp], comps[comp], el, kind)
+            exposed.append(core.Exposed(vr, f"{comp}.{var}", what, comp, var, start))
+            desc = el.variable.description
+            if what == "input":
+                varia = "continuous" if kind == "Real" else "discrete"
+                add_xml(f"{comp}.{var}", "input", varia, kind, desc, start)
             else:
-                varia = "tunable" if v.variability == "tunable" else "fixed"
-                add_xml(f"{comp}.{var}", "parameter", varia, vtype, v.description, start, "exact")
+                varia = "tunable" if el.variability == "tunable" else "fixed"
+                add_xml(f"{comp}.{var}", "parameter", varia, kind, desc, start, "exact")
             vr += 1
     exposed.append(core.Exposed(vr, "schedule", "schedule"))
     add_xml(
@@ -230,7 +290,19 @@ def write_system_fmu(
         )
         vr += 1
 
-    # the units, unpacked once per FMU file
+    # the units, unpacked once per FMU file; none may need libpython
+    for c in components:
+        platform = PLATFORM3 if infos[c.name].fmi_version == 3 else PLATFORM
+        ident = infos[c.name].md.coSimulation.modelIdentifier
+        binary = Path(infos[c.name].unzip) / "binaries" / platform / f"{ident}.so"
+        needs = _undefined_python_symbols(binary) if binary.is_file() else []
+        if needs:
+            raise ValueError(
+                f"component {c.name}: the binary of {Path(c.fmu).name} leaves libpython's "
+                f"symbols undefined ({', '.join(sorted(needs)[:3])}, ...): it runs in a Python "
+                "process (the compiled engine hosts it there), not inside a system FMU, which "
+                "an importer loads without Python"
+            )
     folders: dict[str, str] = {}
     unit_dirs: dict[str, str] = {}
     for c in components:
@@ -282,7 +354,7 @@ def write_system_fmu(
         # the core checks the description the way an importer's instantiation will
         with core.CoreSystem(text, blob, base_dir=res) as cs:
             cs.plan()
-        binaries = stage / "binaries" / PLATFORM
+        binaries = stage / "binaries" / (PLATFORM3 if fmi_version == 3 else PLATFORM)
         binaries.mkdir(parents=True)
         shutil.copyfile(core.library_path(), binaries / f"{model_identifier}.so")
         sources = stage / "sources"
@@ -290,24 +362,52 @@ def write_system_fmu(
         for f in sorted(core.sources_dir().iterdir()):
             if f.suffix in (".c", ".h"):
                 shutil.copyfile(f, sources / f.name)
+        if fmi_version == 3:
+            (sources / "buildDescription.xml").write_text(
+                _build_description(model_identifier, core.source_files())
+            )
         doc = stage / "documentation"
         doc.mkdir()
         shutil.copyfile(core.sources_dir() / "README.md", doc / "core.md")
         (doc / "system.md").write_text(_system_md(name, description, step, exposed, components))
-        structure = "\n".join(f'      <Unknown index="{i}" dependencies=""/>' for i in output_index)
-        initial = "\n".join(f'      <Unknown index="{i}"/>' for i in output_index)
         experiment = f'startTime="{start_time!r}"'
         if stop_time is not None:
             experiment += f' stopTime="{float(stop_time)!r}"'
         experiment += f' stepSize="{float(step)!r}"'
-        # the core library's sources: what fmpy compile builds
-        sources_xml = "\n".join(f'      <File name="{f}"/>' for f in core.source_files())
-        xml = f"""<?xml version="1.0" encoding="UTF-8"?>
+        description = description or f"the co-simulation system {name} as one FMU"
+        render = _model_description3 if fmi_version == 3 else _model_description2
+        xml = render(name, guid, description, model_identifier, experiment, xml_vars,
+                     output_index)  # fmt: skip
+        (stage / "modelDescription.xml").write_text(xml)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp_out = out.with_name(out.name + ".part")
+        with zipfile.ZipFile(tmp_out, "w", zipfile.ZIP_DEFLATED) as zf:
+            for p in sorted(stage.rglob("*")):
+                if p.is_file():
+                    zf.write(p, p.relative_to(stage).as_posix())
+        tmp_out.replace(out)
+    return out
+
+
+_LOG_CATEGORIES = """  <LogCategories>
+    <Category name="logStatusError" description="Errors (always logged)"/>
+    <Category name="logAll" description="Everything the units log"/>
+  </LogCategories>"""
+
+
+def _model_description2(name, guid, description, model_identifier, experiment, xml_vars,
+                        output_index) -> str:  # fmt: skip
+    """The FMI 2.0 modelDescription.xml; the core library's sources are what fmpy compile
+    builds."""
+    structure = "\n".join(f'      <Unknown index="{i}" dependencies=""/>' for i in output_index)
+    initial = "\n".join(f'      <Unknown index="{i}"/>' for i in output_index)
+    sources_xml = "\n".join(f'      <File name="{f}"/>' for f in core.source_files())
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription
   fmiVersion="2.0"
   modelName={quoteattr(name)}
   guid="{guid}"
-  description={quoteattr(description or f"the co-simulation system {name} as one FMU")}
+  description={quoteattr(description)}
   generationTool="mgcosim orchestrator.cosim.system_fmu"
   variableNamingConvention="structured"
   numberOfEventIndicators="0">
@@ -329,10 +429,7 @@ def write_system_fmu(
     </SourceFiles>
   </CoSimulation>
 
-  <LogCategories>
-    <Category name="logStatusError" description="Errors (always logged)"/>
-    <Category name="logAll" description="Everything the units log"/>
-  </LogCategories>
+{_LOG_CATEGORIES}
 
   <DefaultExperiment {experiment}/>
 
@@ -351,15 +448,70 @@ def write_system_fmu(
 
 </fmiModelDescription>
 """
-        (stage / "modelDescription.xml").write_text(xml)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp_out = out.with_name(out.name + ".part")
-        with zipfile.ZipFile(tmp_out, "w", zipfile.ZIP_DEFLATED) as zf:
-            for p in sorted(stage.rglob("*")):
-                if p.is_file():
-                    zf.write(p, p.relative_to(stage).as_posix())
-        tmp_out.replace(out)
-    return out
+
+
+def _model_description3(name, guid, description, model_identifier, experiment, xml_vars,
+                        output_index) -> str:  # fmt: skip
+    """The FMI 3.0 modelDescription.xml: no Event Mode, no Intermediate Update, no FMU state;
+    the outputs depend on no input (they change with the next fmi3DoStep)."""
+    outputs = "\n".join(f'    <Output valueReference="{i}" dependencies=""/>' for i in output_index)
+    initial = "\n".join(
+        f'    <InitialUnknown valueReference="{i}" dependencies=""/>' for i in output_index
+    )
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription
+  fmiVersion="3.0"
+  modelName={quoteattr(name)}
+  instantiationToken="{guid}"
+  description={quoteattr(description)}
+  generationTool="mgcosim orchestrator.cosim.system_fmu"
+  variableNamingConvention="structured">
+
+  <CoSimulation
+    modelIdentifier="{escape(model_identifier)}"
+    needsExecutionTool="false"
+    canBeInstantiatedOnlyOncePerProcess="false"
+    canGetAndSetFMUState="false"
+    canSerializeFMUState="false"
+    providesDirectionalDerivatives="false"
+    providesAdjointDerivatives="false"
+    providesPerElementDependencies="false"
+    canHandleVariableCommunicationStepSize="true"
+    maxOutputDerivativeOrder="0"
+    providesIntermediateUpdate="false"
+    canReturnEarlyAfterIntermediateUpdate="false"
+    hasEventMode="false"
+    providesEvaluateDiscreteStates="false"/>
+
+{_LOG_CATEGORIES}
+
+  <DefaultExperiment {experiment}/>
+
+  <ModelVariables>
+{chr(10).join(xml_vars)}
+  </ModelVariables>
+
+  <ModelStructure>
+{outputs}
+{initial}
+  </ModelStructure>
+
+</fmiModelDescription>
+"""
+
+
+def _build_description(model_identifier: str, files) -> str:
+    """sources/buildDescription.xml of an FMI 3.0 system FMU: the core library's sources."""
+    sources = "\n".join(f'      <SourceFile name="{f}"/>' for f in files)
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<fmiBuildDescription fmiVersion="3.0">
+  <BuildConfiguration modelIdentifier="{escape(model_identifier)}">
+    <SourceFileSet language="C99">
+{sources}
+    </SourceFileSet>
+  </BuildConfiguration>
+</fmiBuildDescription>
+"""
 
 
 def _uuid(text: str, blob: bytes) -> uuid.UUID:

@@ -9,6 +9,9 @@ variable is one element under its own name.  An FMI 3.0 array variable ``x`` of 
 row-major order (the order of ``fmi3GetFloat64``'s values); a scalar FMI 3.0 variable is one
 element under its name.  So ``net.I_re[1]`` means the same in both versions when the FMI 2.0
 unit has scalars named ``I_re[1]``, ``I_re[2]``, ... and the FMI 3.0 unit one array ``I_re``.
+An element of an array with d > 1 dimensions may also be named by its indices,
+``x[i_1,...,i_d]`` (1-based, the FMI 2.0 scalars' names of the project's units): the same
+element as ``x[k]``, k = the row-major position.
 An FMI 3.0 call sets or gets whole arrays: an engine gathers the elements of one array into
 one call and keeps the elements it does not change at their last values.
 
@@ -42,6 +45,8 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import functools
+import itertools
 import math
 import os
 import xml.etree.ElementTree as ET
@@ -135,6 +140,8 @@ class UnitInfo:
     #: element name -> Element, in declaration order
     elements: dict = field(default_factory=dict)
     caps: Capabilities = field(default_factory=Capabilities)
+    #: ``x[i,j,...]`` -> the Element ``x[k]`` of an FMI 3.0 array of several dimensions
+    aliases: dict = field(default_factory=dict)
 
     def var(self, component: str, name: str):
         """The model variable ``name``; ValueError naming the component if there is none."""
@@ -149,6 +156,8 @@ class UnitInfo:
         try:
             return self.elements[name]
         except KeyError:
+            if name in self.aliases:
+                return self.aliases[name]
             hint = ""
             base = name.split("[", 1)[0]
             if base in self.variables and self.fmi_version == 3:
@@ -178,7 +187,7 @@ class UnitInfo:
                 }
         return None
 
-    @property
+    @functools.cached_property
     def _elements_by_variable(self) -> dict:
         out: dict[int, list[Element]] = {}
         for e in self.elements.values():
@@ -192,6 +201,20 @@ def physical_unit(v) -> str | None:
     if not unit and getattr(v, "declaredType", None) is not None:
         unit = getattr(v.declaredType, "unit", None)
     return unit or None
+
+
+def _aliases(elements: dict[str, Element]) -> dict[str, Element]:
+    """``x[i,j,...]`` (1-based indices, row-major) for each element of an array of several
+    dimensions."""
+    out: dict[str, Element] = {}
+    for el in elements.values():
+        shape = tuple(getattr(el.variable, "shape", ()) or ())
+        if len(shape) > 1 and el.index == 0:
+            for k, idx in enumerate(itertools.product(*(range(1, n + 1) for n in shape))):
+                out[f"{el.variable.name}[{','.join(map(str, idx))}]"] = elements[
+                    f"{el.variable.name}[{k + 1}]"
+                ]
+    return out
 
 
 def _intermediate_update_names(path: str) -> set[str]:
@@ -330,14 +353,16 @@ def describe(path: str) -> UnitInfo:
     except ValueError:
         raise ValueError(f"{path}: fmiVersion {md.fmiVersion!r}") from None
     iu = _intermediate_update_names(path) if version == 3 else set()
+    elements = _elements(md, version, iu)
     return UnitInfo(
         path,
         md,
         "",
         {v.name: v for v in md.modelVariables},
         fmi_version=version,
-        elements=_elements(md, version, iu),
+        elements=elements,
         caps=_capabilities(md) if md.coSimulation is not None else Capabilities(),
+        aliases=_aliases(elements) if version == 3 else {},
     )
 
 

@@ -220,13 +220,19 @@ def _feeder_model(path: str, _mtime_ns: int, _size: int) -> network.NetworkModel
         raise ScenarioError(str(exc)) from exc
 
 
-def unit_fmu(model: network.NetworkModel, kind: str) -> Path:
+def unit_fmu(model: network.NetworkModel, kind: str, fmi_version: int = 2) -> Path:
     """The FMU of ``kind`` for a network: the shipped one for the test microgrid; for another
     feeder, the Network with its sizes and resource file and the Supervisor with its numbers
     of SGs and IGs, compiled from the bundled sources once and cached by content
-    (:mod:`orchestrator.cosim.fmubuild`)."""
+    (:mod:`orchestrator.cosim.fmubuild`).  ``fmi_version`` 3: the shipped FMI 3.0 builds
+    (the same element names; feeder variants are compiled as FMI 2.0 only)."""
     if model == test_microgrid() or kind in ("SynchronousGenerator", "InverterGenerator"):
-        return fmus.fmu_path(kind)
+        return fmus.fmu_path(kind, fmi_version)
+    if fmi_version == 3:
+        raise ScenarioError(
+            f"fmi_version = 3: {model.name} needs a {kind} FMU of its own size, and those are "
+            "compiled as FMI 2.0 only (fmi_version = 2 runs it)"
+        )
     n_sg = sum(d.kind == "synchronous" for d in model.dgs)
     n_ig = len(model.dgs) - n_sg
     if kind == "Supervisor":
@@ -441,7 +447,7 @@ def build(scn: Scenario, ffc_sets=None) -> System:
     for k, (name, kind, start) in enumerate(dg_units(model, pf, scn.case)):
         dg = model.dgs[k]
         (sg if kind == "SynchronousGenerator" else ig).append(name)
-        comps.append(Component(name, unit_fmu(model, kind), start))
+        comps.append(Component(name, unit_fmu(model, kind, scn.fmi_version), start))
         g, b = _norton(kind, dg, model.s_base_mva)
         g_n.append(g)
         b_n.append(b)
@@ -460,7 +466,7 @@ def build(scn: Scenario, ffc_sets=None) -> System:
     for k, site in enumerate(model.pv):
         if site.p_nom:
             net_start[_indexed("P_pv", k + 1)] = site.p_nom
-    comps.append(Component("net", unit_fmu(model, "Network"), net_start))
+    comps.append(Component("net", unit_fmu(model, "Network", scn.fmi_version), net_start))
 
     sup_start: dict = {**supervisor_parameters(model), **case.get("Supervisor", {})}
     for g, name in enumerate(sg, start=1):
@@ -468,7 +474,7 @@ def build(scn: Scenario, ffc_sets=None) -> System:
         conns.append(Connection("sup", _indexed("dFR_sg", g), name, "dFR"))
     for i, name in enumerate(ig, start=1):
         conns.append(Connection("sup", _indexed("dFR_ig", i), name, "dFR"))
-    comps.append(Component("sup", unit_fmu(model, "Supervisor"), sup_start))
+    comps.append(Component("sup", unit_fmu(model, "Supervisor", scn.fmi_version), sup_start))
 
     # switch operations: exact-time Boolean events on the Network
     names = [s.name for s in model.switches]

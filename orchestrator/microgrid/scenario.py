@@ -205,6 +205,7 @@ class Scenario:
     record: tuple[str, ...] = ()  # "component.variable"; empty: the default set
     extrapolation: str = "phasor"  # "phasor": DG voltages turn with the COI frequency in a step
     engine: str = "compiled"  # "compiled" (the C core) or "python" (the reference loop)
+    fmi_version: int = 2  # the unit FMUs: the FMI 2.0 builds (the default) or the FMI 3.0 ones
     #: a microgrid file (orchestrator.microgrid.feeder), absolute once loaded from a file
     #: (relative paths are to the scenario file); empty: the IEEE 37-node test microgrid
     microgrid: str = ""
@@ -256,6 +257,7 @@ class Scenario:
         engine = data.get("engine", "compiled")
         if engine not in ("compiled", "python"):
             raise ScenarioError(f"engine = {engine!r} must be 'compiled' or 'python'")
+        fmi_version = _number("fmi_version", data.get("fmi_version", 2), 2, 3, integer=True)
         microgrid = data.get("microgrid", "")
         if not isinstance(microgrid, str):
             raise ScenarioError(f"microgrid = {microgrid!r} must be the path of a microgrid file")
@@ -278,6 +280,7 @@ class Scenario:
             record=tuple(record),
             extrapolation=extrapolation,
             engine=engine,
+            fmi_version=int(fmi_version),
             microgrid=microgrid,
         )
 

@@ -46,7 +46,8 @@ _DG = {"sg": ("S_num", "S_den", "G"), "ig": ("H_num", "H_den", "I")}
 
 @cache
 def sizes(fmu=None) -> dict[str, int]:
-    """Structural sizes of the built Supervisor FMU, read from its variable names.
+    """Structural sizes of the built Supervisor FMU, read from its variable names (FMI 3.0:
+    its arrays' shapes).
 
     ``fmu``: the path of another build (one sized for another feeder); default the
     shipped FMU.
@@ -64,6 +65,10 @@ def sizes(fmu=None) -> dict[str, int]:
     from fmpy import read_model_description
 
     md = read_model_description(str(fmus.fmu_path("Supervisor") if fmu is None else fmu))
+    if str(md.fmiVersion).startswith("3"):  # arrays: the sizes are their shapes
+        shape = {v.name: v.shape for v in md.modelVariables}
+        nop, g, nc = shape["S_den"]
+        return {"G": g, "I": shape["H_den"][1], "NOP": nop, "NC": nc}
     names = [v.name for v in md.modelVariables]
 
     def largest(pattern: str) -> tuple[int, ...]:

@@ -1,10 +1,14 @@
-"""The master on FMUs that no code of the project's FMU pipeline produced, FMI 2.0 and 3.0.
+"""The master on FMUs that no code of the project's FMU pipeline produced, FMI 2.0 and 3.0,
+with both engines.
 
 The units (tests/third_party_fmus/: a two-channel lag, a gain with Int32 and Boolean
 outputs, a bouncing ball with state events) are checked against closed forms written here
 from their equations (the lag's exponential, the gain's formula, the ball's parabolas and
 bounce times), not against the code under test; the criterion is a relative difference
-<= 1e-9 (max |a - b| over the column's max |b|).
+<= 1e-9 (max |a - b| over the column's max |b|).  The compiled engine against the Python
+engine (the reference loop): the same FMI calls with the same values, so every recorded
+value, the error and the FMI 3.0 counts are expected to be equal to the last bit (the
+criterion asked for is <= 1e-12 relative).
 """
 
 from __future__ import annotations
@@ -16,9 +20,15 @@ import pandas as pd
 import pytest
 from fmpy.validation import validate_fmu
 
-from orchestrator.cosim import core
 from orchestrator.cosim.fmi import open_unit
-from orchestrator.cosim.master import Component, Connection, Event, Master, RotatingInput
+from orchestrator.cosim.master import (
+    ENGINES,
+    Component,
+    Connection,
+    Event,
+    Master,
+    RotatingInput,
+)
 
 VERSIONS = (2, 3)
 
@@ -28,6 +38,37 @@ def rel(a, b) -> float:
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     scale = np.max(np.abs(b))
     return float(np.max(np.abs(a - b)) / (scale if scale > 0 else 1.0))
+
+
+def engine_difference(a: pd.DataFrame, b: pd.DataFrame) -> float:
+    """max |a - b| / max(|a|, |b|) over every recorded value (0 where both are 0)."""
+    assert list(a.columns) == list(b.columns)
+    np.testing.assert_array_equal(a.index.to_numpy(), b.index.to_numpy())
+    x, y = a.to_numpy(dtype=float), b.to_numpy(dtype=float)
+    scale = np.maximum(np.abs(x), np.abs(y))
+    rel = np.where(scale > 0, np.abs(x - y) / np.where(scale > 0, scale, 1.0), 0.0)
+    return float(rel.max()) if rel.size else 0.0
+
+
+def both_engines(comps, conns, stop, events=(), label="", **kw):
+    """Run with both engines; check that the compiled run is the Python engine's to the last
+    bit (values, steps, error, FMI 3.0 counts) and return the Python engine's."""
+    runs = {e: Master(comps, conns, engine=e, **kw).run(stop, list(events)) for e in ENGINES}
+    py, co = runs["python"], runs["compiled"]
+    diff = engine_difference(py.data, co.data)
+    print(f"{label}: compiled vs python engine, {py.data.shape}, max relative difference {diff}")
+    pd.testing.assert_frame_equal(py.data, co.data, check_exact=True)
+    assert py.steps == co.steps
+    assert (py.error is None) == (co.error is None)
+    if py.error is not None:
+        a, b = py.error.to_dict(), co.error.to_dict()
+        # an FMI 2.0 logger's message is a printf format: fmpy's ctypes callback cannot
+        # expand its arguments ("%s"), the core does (vsnprintf)
+        if "%" in a["message"]:
+            a.pop("message"), b.pop("message")
+        assert a == b
+    assert py.counts == co.counts
+    return py
 
 
 def test_the_test_units_validate(tp_fmus):
@@ -47,8 +88,8 @@ def test_lag_follows_its_exponential_and_an_array_element_set_by_an_event(tp_fmu
     ]
     conns = [Connection("src", "y", "lag", "u[1]")]
     rec = [("lag", "y[1]"), ("lag", "y[2]"), ("lag", "u[2]")]
-    m = Master(comps, conns, step=h, engine="python", record=rec)
-    r = m.run(1.0, [Event(0.5, "lag", "u[2]", 2.0)])
+    r = both_engines(comps, conns, 1.0, [Event(0.5, "lag", "u[2]", 2.0)], f"lag FMI {version}",
+                     step=h, record=rec)  # fmt: skip
     assert r.ok, r.error
     t = r.data.index.to_numpy()
     y1 = 0.75 + (0.0 - 0.75) * np.exp(-t / T)
@@ -101,8 +142,8 @@ def test_rotating_input_reaches_fmi3_through_intermediate_update_as_fmi2_derivat
     for v in VERSIONS:
         comps, conns, rot = rotating_system(tp_fmus, v)
         rec = [("lag", "y[1]"), ("lag", "y[2]")]
-        m = Master(comps, conns, step=h, engine="python", record=rec, rotating_inputs=rot)
-        runs[v] = m.run(stop)
+        runs[v] = both_engines(comps, conns, stop, (), f"rotating input FMI {v}", step=h,
+                               record=rec, rotating_inputs=rot)  # fmt: skip
         assert runs[v].ok, runs[v].error
     n = len(runs[2].data) - 1
     ref = lag_with_ramped_input(h, n, 0.2, 4, np.array([1.0, 0.0]), np.array([0.0, 0.1]))
@@ -114,11 +155,6 @@ def test_rotating_input_reaches_fmi3_through_intermediate_update_as_fmi2_derivat
     assert runs[3].counts["lag"]["intermediate_updates"] == 3 * n
     # without the extrapolation y[2] stays 0: the reference exercises the term
     assert ref[-1, 1] > 1e-4
-    # the compiled engine on the FMI 2.0 system: the same calls, the same values
-    comps, conns, rot = rotating_system(tp_fmus, 2)
-    rc = Master(comps, conns, step=h, record=[("lag", "y[1]"), ("lag", "y[2]")],
-                rotating_inputs=rot).run(stop)  # fmt: skip
-    assert rc.ok and np.array_equal(rc.data.to_numpy(), runs[2].data.to_numpy())
 
 
 @pytest.mark.parametrize("versions", [(2, 2), (3, 3), (2, 3), (3, 2)])
@@ -139,7 +175,7 @@ def test_integer_and_boolean_connections(tp_fmus, versions):
         Connection("g", "y", "g2", "u"),
     ]
     rec = [("g", "y"), ("g", "n"), ("g", "pos"), ("g2", "y")]
-    r = Master(comps, conns, step=0.01, engine="python", record=rec).run(1.0)
+    r = both_engines(comps, conns, 1.0, (), f"gain FMI {versions}", step=0.01, record=rec)
     assert r.ok, r.error
     t = r.data.index.to_numpy()
     y = k * (1.0 - np.exp(-t / T))
@@ -183,9 +219,8 @@ def test_bouncing_ball_against_its_parabolas(tp_fmus, version):
     """FMI 2.0 handles each bounce inside its doStep; the FMI 3.0 unit returns early at the
     bounce, the master takes it through event mode and continues the step."""
     rec = [("ball", "h"), ("ball", "v"), ("ball", "bounces")]
-    m = Master([Component("ball", tp_fmus[("Ball", version)])], [], step=0.01, engine="python",
-               record=rec)  # fmt: skip
-    r = m.run(2.5)
+    r = both_engines([Component("ball", tp_fmus[("Ball", version)])], [], 2.5, (),
+                     f"ball FMI {version}", step=0.01, record=rec)  # fmt: skip
     assert r.ok, r.error
     t = r.data.index.to_numpy()
     h, v, n, rest = ball_closed_form(t)
@@ -218,19 +253,47 @@ def test_fmu_state_get_and_set_in_the_unit_wrapper(tp_fmus):
             u.free()
 
 
-def test_compiled_engine_refuses_what_it_cannot_take_naming_it(tp_fmus):
-    m = Master([Component("ball", tp_fmus[("Ball", 3)])], [], step=0.01)
-    with pytest.raises(
-        core.NotInCore, match=r'component ball: Ball-fmi3.fmu is FMI 3.0.*engine="python"'
-    ):
-        m.run(0.1)
-    comps = [Component("g", tp_fmus[("Gain", 2)]), Component("g2", tp_fmus[("Gain", 2)])]
-    m = Master(comps, [Connection("g", "n", "g2", "offset")], step=0.01)
-    with pytest.raises(core.NotInCore, match=r"connection g.n -> g2.offset carries Integer"):
-        m.run(0.1)
+@pytest.mark.parametrize("version", VERSIONS)
+def test_a_failing_unit_stops_both_engines_alike(tp_fmus, version):
+    """lag -> gain with k = 3e9: the gain's Int32 output n = floor(y) overflows once y >= 2e9
+    (1 - exp(-t / T) >= 2/3, t >= T ln 3 = 0.2747 s for T = 0.25 s) and its getter fails:
+    the same call, time, status and rows in both engines."""
+    comps = [
+        Component("lag", tp_fmus[("Lag", version)], {"T": 0.25}),
+        Component("g", tp_fmus[("Gain", version)], {"k": 3e9}),
+        Component("src", tp_fmus[("Gain", version)], {"k": 1.0, "u": 1.0}),
+    ]
+    conns = [Connection("src", "y", "lag", "u[1]"), Connection("lag", "y[1]", "g", "u")]
+    r = both_engines(comps, conns, 1.0, (), f"failure FMI {version}", step=0.01,
+                     record=[("g", "y"), ("g", "n")])  # fmt: skip
+    assert r.error is not None and r.error.component == "g" and r.error.status == 3
+    assert r.error.time == pytest.approx(0.28) and r.error.call.startswith(
+        "fmi3GetInt32(" if version == 3 else "fmi2GetInteger("
+    )
+    assert len(r.data) == 28  # t = 0 .. 0.27, recorded before the failing read at 0.28
 
 
-def test_bad_connections_are_named(tp_fmus):
+def test_both_engines_refuse_alike(tp_fmus):
+    """A rotating input of an FMI 3.0 unit that does not declare Intermediate Update for it
+    (the gain's u), and a record of an element the unit does not have: one ValueError each,
+    the same in both engines."""
+    g3 = tp_fmus[("Gain", 3)]
+    comps = [Component("a", g3, {"u": 1.0}), Component("b", g3), Component("r", g3)]
+    conns = [Connection("a", "y", "b", "u")]
+    rot = [RotatingInput("b", "u", "u", ("r", "y"), omega_b=1.0)]
+    cases = [
+        (dict(rotating_inputs=rot), r"rotating input b.u: an FMI 3.0 unit takes it through "
+         r"Intermediate Update .* which this unit does not declare"),
+        (dict(record=[("a", "label")]), r"component a has no variable 'label'"),
+    ]  # fmt: skip
+    for kw, message in cases:
+        for engine in ENGINES:
+            with pytest.raises(ValueError, match=message):
+                Master(comps, conns, step=0.01, engine=engine, **kw).run(0.1)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_bad_connections_are_named(tp_fmus, engine):
     ball, lag, gain = (tp_fmus[(n, 2)] for n in ("Ball", "Lag", "Gain"))
     comps = [Component("ball", ball), Component("lag", lag), Component("g", gain)]
     cases = [
@@ -244,23 +307,26 @@ def test_bad_connections_are_named(tp_fmus):
     ]
     for conn, message in cases:
         with pytest.raises(ValueError, match=message):
-            Master(comps, [conn], step=0.01, engine="python").run(0.1)
+            Master(comps, [conn], step=0.01, engine=engine).run(0.1)
     # FMI 3.0: the array's name alone is not an element, and the message says what is
     comps3 = [Component("ball", tp_fmus[("Ball", 3)]), Component("lag", tp_fmus[("Lag", 3)])]
     with pytest.raises(ValueError, match=r"no variable 'u' \(u is an array: u\[1\] ... u\[2\]\)"):
-        Master(comps3, [Connection("ball", "h", "lag", "u")], step=0.01, engine="python").run(0.1)
+        Master(comps3, [Connection("ball", "h", "lag", "u")], step=0.01, engine=engine).run(0.1)
 
 
 def test_an_algebraic_loop_of_feedthrough_units_is_named(tp_fmus):
     g = tp_fmus[("Gain", 3)]
-    comps = [Component("a", g), Component("b", g)]
+    comps = [Component("a", g, {"k": 0.5}), Component("b", g, {"offset": 1})]
     conns = [Connection("a", "y", "b", "u"), Connection("b", "y", "a", "u")]
-    with pytest.raises(ValueError, match=r"algebraic loop .*a\.y.*b\.y"):
-        Master(comps, conns, step=0.01, engine="python").run(0.1)
-    # Jacobi has no loop: each output is one step behind
-    r = Master(comps, conns, step=0.01, engine="python", ordering="jacobi").run(0.1)
-    assert r.ok
-    assert isinstance(r.data, pd.DataFrame)
+    for engine in ENGINES:
+        with pytest.raises(ValueError, match=r"algebraic loop .*a\.y.*b\.y"):
+            Master(comps, conns, step=0.01, engine=engine).run(0.1)
+    # Jacobi has no loop: each output is one step behind (y_a(t_k) = 0.5 y_b(t_{k-1}),
+    # y_b = y_a + 1): in each of the record points
+    for point in ("mixed", "before-inputs", "after-inputs"):
+        r = both_engines(comps, conns, 0.1, (), f"jacobi loop, {point}", step=0.01,
+                         ordering="jacobi", record_point=point)  # fmt: skip
+        assert r.ok and np.ptp(r.data["a.y"]) > 0.1
 
 
 @pytest.mark.parametrize("engine", ["python", "compiled"])

@@ -2,8 +2,9 @@
 independent masters libcosim (libcosimpy) and Ecos (ecospy) on FMI 2.0 systems.
 
 References: our master run on the same components in memory (the SSP reader and the CLI
-must give it bit for bit); libcosim 0.11 and Ecos 0.7 running the same SSP file with their
-fixed-step Jacobi algorithms, every recorded value within 1e-12 relative.  Bad systems: one
+must give it bit for bit, with either engine; the Python engine is the reference of the
+compiled one); libcosim 0.11 and Ecos 0.7 running the same SSP file with their fixed-step
+Jacobi algorithms, every recorded value within 1e-12 relative.  Bad systems: one
 error line each, exit code 2, nothing written outside ``--out``.
 """
 
@@ -81,14 +82,18 @@ def isolated(tmp_path, monkeypatch):
     return work, tmp
 
 
+@pytest.mark.parametrize("engine", [None, "python"])
 @pytest.mark.parametrize("packed", [False, True])
-def test_ssp_run_gives_the_master_on_the_same_system(tp_fmus, tmp_path, isolated, packed):
+def test_ssp_run_gives_the_master_on_the_same_system(tp_fmus, tmp_path, isolated, packed, engine):
+    """FMI 2.0 and 3.0 units, Real, Int32 and Boolean links, event mode: the default engine
+    (the compiled core) and the Python engine give the Python master's run to the last bit."""
     work, tmp = isolated
     comps, conns = mixed(tp_fmus)
     folder = write_system(tmp_path / "sys", tp_fmus, comps, conns, stop=2.0, name="mixed")
     system = ssp.pack_ssp(folder, tmp_path / "mixed.ssp") if packed else folder
     before = tree(tmp_path, skip=work)
-    rc = main(["ssp", "run", str(system), "--out", "out", "--no-progress"])
+    args = [] if engine is None else ["--engine", engine]
+    rc = main(["ssp", "run", str(system), "--out", "out", "--no-progress", *args])
     assert rc == 0
     out = work / "out"
     assert sorted(p.name for p in out.iterdir()) == [
@@ -103,18 +108,9 @@ def test_ssp_run_gives_the_master_on_the_same_system(tp_fmus, tmp_path, isolated
     np.testing.assert_array_equal(got.to_numpy(), want.data.to_numpy())
     np.testing.assert_array_equal(got.index.to_numpy(), want.data.index.to_numpy())
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["engine"] == "python" and metrics["steps"] == 200
+    assert metrics["engine"] == (engine or "compiled") and metrics["steps"] == 200
     # one event mode after initialization, one per bounce (FMI 3.0 early return)
     assert metrics["counts"]["ball"]["event_mode"] == 1 + got["ball.bounces"].iloc[-1] > 3
-
-
-def test_ssp_run_refuses_the_compiled_engine_for_fmi3_naming_the_unit(tp_fmus, tmp_path, capsys):
-    comps, conns = mixed(tp_fmus)
-    folder = write_system(tmp_path / "sys", tp_fmus, comps, conns)
-    rc = main(["ssp", "run", str(folder), "--out", str(tmp_path / "out"), "--engine", "compiled"])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1
-    assert "component ball: Ball-fmi3.fmu is FMI 3.0" in err[0] and 'engine="python"' in err[0]
 
 
 def _edit_ssd(folder: Path, old: str, new: str) -> None:
@@ -293,12 +289,21 @@ def project_system(tmp_path) -> Path:
     return out
 
 
-def ours_jacobi(folder, out, stop, record_point) -> pd.DataFrame:
-    """Our Jacobi run of an SSP (the Python engine), every output recorded."""
-    result, _ = ssp_run.run_ssp(folder, out, stop=stop, ordering="jacobi",
+def ours_jacobi(folder, out, stop, record_point, engine="python") -> pd.DataFrame:
+    """Our Jacobi run of an SSP, every output recorded."""
+    result, _ = ssp_run.run_ssp(folder, out, stop=stop, ordering="jacobi", engine=engine,
                                 record_point=record_point)  # fmt: skip
     assert result.ok, result.error
     return result.data
+
+
+def both_jacobi(folder, out, stop, record_point) -> pd.DataFrame:
+    """Our Jacobi run with both engines: the compiled one's, equal to the Python engine's to
+    the last bit."""
+    py = ours_jacobi(folder, out / "python", stop, record_point)
+    co = ours_jacobi(folder, out / "compiled", stop, record_point, engine="compiled")
+    pd.testing.assert_frame_equal(py, co, check_exact=True)
+    return co
 
 
 def accumulated_clock(t0, t1, step, event_times):
@@ -318,22 +323,24 @@ def test_jacobi_ssp_run_equals_libcosim_and_ecos(tp_fmus, tmp_path, which, capsy
     The three share the coupling; where a value is read differs (libcosim samples before
     the inputs at t are set, Ecos after), so our run records at the same point
     (``record_point``), and Ecos's clock differs (t_{k+1} = t_k + h): against Ecos our master
-    runs on that clock too.  Ecos's sample at an event's own time is taken before the event
-    is set (run_ecos), ours after: that one sample is left out."""
+    runs on that clock too (the Python engine's grid replaced; on our own clock both
+    engines run, equal to the last bit).  Ecos's sample at an event's own time is taken
+    before the event is set (run_ecos), ours after: that one sample is left out."""
     if which == "test units":
         folder, stop, every = fmi2_system(tp_fmus, tmp_path), 1.0, 1
     else:  # libcosim and Ecos sampled every 5 steps (their per-variable reads are slow)
         folder, stop, every = project_system(tmp_path), 0.5, 5
     system = ssp.read_ssd(folder)
     events = interop.read_events(folder) if (folder / "events.json").is_file() else []
-    before = ours_jacobi(folder, tmp_path / "before", stop, "before-inputs")
+    before = both_jacobi(folder, tmp_path / "before", stop, "before-inputs")
     observe = [tuple(c.split(".", 1)) for c in before.columns]
     lc = interop.run_libcosim(folder, stop, system.step, events, observe,
                               sample_every=every * system.step)  # fmt: skip
     e_lc = compare(before, lc)
     ec = interop.run_ecos(folder, stop, system.step, observe, sample_every=every, events=events)
     ec = ec[~np.isin(np.rint(ec.index.to_numpy() * 1e9), [round(e.time * 1e9) for e in events])]
-    after_ns = ours_jacobi(folder, tmp_path / "after", stop, "after-inputs")
+    after_ns = both_jacobi(folder, tmp_path / "after", stop, "after-inputs")
+    # Ecos's clock is the Python engine's grid replaced (the compiled core has its own)
     monkeypatch.setattr(master, "time_grid", accumulated_clock)
     after = ours_jacobi(folder, tmp_path / "after-ecos", stop, "after-inputs")
     # (the two clocks round to the same nanosecond: compare() pairs the samples by it)
