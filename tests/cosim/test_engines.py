@@ -64,6 +64,35 @@ def test_single_event_case1_with_delay():
     assert np.ptp(co.data["sup.ffc_sg[1]"]) > 1e-4
 
 
+@pytest.mark.parametrize("engine", ENGINES)
+def test_the_fmi3_units_give_the_fmi2_run_of_the_single_event_study(engine):
+    """scenario single_event, case 1, with the FMI 3.0 builds of the four kinds (arrays, the
+    DGs' rotating terminal voltage through Intermediate Update, the FFC delivery setting whole
+    arrays of the Supervisor) against the FMI 2.0 builds: COI frequency within 1e-9 Hz.  The
+    compiled engine runs the whole study (25 s: TSW4 closes at 5 s, SSW1 opens at 15 s, each
+    with its FFC); the Python engine, 3x slower on the FMI 3.0 units, its first 6 s."""
+    base = scenario.shipped("single_event").with_changes(case=1, engine=engine)
+    scn = base if engine == "compiled" else base.with_changes(
+        stop_time=6.0, operations=base.operations[:1]
+    )  # fmt: skip
+    runs = {}
+    for v in (2, 3):
+        s = scn.with_changes(fmi_version=v)
+        system = microgrid.build(s, ffc.sets_for(s))
+        assert all(("/fmi3/" in str(c.fmu)) == (v == 3) for c in system.components)
+        runs[v] = microgrid.make_master(system, s).run(s.stop_time, system.events)
+        assert runs[v].ok, runs[v].error
+    f2, f3 = (60.0 * runs[v].data["sup.f_coi"].to_numpy() for v in (2, 3))
+    err = float(np.max(np.abs(f3 - f2)))
+    rel = max_rel_diff(runs[2].data, runs[3].data)
+    print(f"single event case 1, {engine} engine, {scn.stop_time:g} s: FMI 3.0 vs FMI 2.0 "
+          f"units, max |df_coi| = {err:.3g} Hz, every column {rel:.3g} relative")  # fmt: skip
+    assert err <= 1e-9
+    assert np.ptp(f2) > 0.05  # the operations move the frequency
+    counts = runs[3].counts
+    assert counts["sg1"]["intermediate_updates"] > 0 and counts["sup"]["intermediate_updates"] == 0
+
+
 def test_restoration_case1_with_jitter_and_loss():
     # the first three operations (10, 20, 30 s) with RegD and PV; the link drops 40 % of the
     # deliveries and adds exponential jitter (mean 30 ms) to the others (seed 5: one is lost)

@@ -3,9 +3,11 @@
 
 References: the lag's closed form y(t) = u + (y0 - u) exp(-t / T) for a constant input, the
 lag's recurrence for an input held over each step (written here from the unit's equation),
-and fmpy's ``simulate_fmu`` of the same FMU; <= 1e-9 relative.  The compiled core hosts the
-pythonfmu FMI 2.0 unit only because libpython is loaded in this process: its binary leaves
-libpython's symbols undefined (a plain C importer of a system FMU holding it would fail).
+and fmpy's ``simulate_fmu`` of the same FMU; <= 1e-9 relative; the compiled engine against
+the Python engine, to the last bit.  The compiled core hosts the pythonfmu (FMI 2.0) and
+pythonfmu3 (FMI 3.0) units only because libpython is loaded in this process: their binaries
+leave libpython's symbols undefined, so a system FMU, which any importer loads without
+Python, refuses them.
 """
 
 from __future__ import annotations
@@ -15,10 +17,12 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 from fmpy import simulate_fmu
 
 from orchestrator.cosim.master import Component, Connection, Master
+from orchestrator.cosim.system_fmu import write_system_fmu
 
 HERE = Path(__file__).resolve().parents[1] / "third_party_fmus"
 
@@ -67,9 +71,12 @@ def test_pythonfmu_units_in_a_mixed_system(py_fmus, tp_fmus):
         Component("lag3", py_fmus[3], {"T": T3}),
     ]
     conns = [Connection("g", "y", "lag2", "u"), Connection("lag2", "y", "lag3", "u")]
-    r = Master(comps, conns, step=h, engine="python",
-               record=[("lag2", "y"), ("lag3", "y")]).run(1.0)  # fmt: skip
+    runs = {e: Master(comps, conns, step=h, engine=e,
+                      record=[("lag2", "y"), ("lag3", "y")]).run(1.0)
+            for e in ("python", "compiled")}  # fmt: skip
+    r = runs["python"]
     assert r.ok, r.error
+    pd.testing.assert_frame_equal(runs["compiled"].data, r.data, check_exact=True)
     n = len(r.data)
     y2, y3 = np.zeros(n), np.zeros(n)
     a2, a3 = math.exp(-h / T2), math.exp(-h / T3)
@@ -79,15 +86,24 @@ def test_pythonfmu_units_in_a_mixed_system(py_fmus, tp_fmus):
     assert rel(r.data["lag2.y"], y2) <= 1e-9 and rel(r.data["lag3.y"], y3) <= 1e-9
 
 
-def test_the_core_hosts_the_pythonfmu_unit_only_inside_python(py_fmus, tmp_path):
-    comps = [Component("lag", py_fmus[2], {"T": 0.25, "u": 2.0})]
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_core_hosts_the_pythonfmu_unit_only_inside_python(py_fmus, tmp_path, version):
+    comps = [Component("lag", py_fmus[version], {"T": 0.25, "u": 2.0})]
     runs = {e: Master(comps, [], step=0.01, engine=e, record=[("lag", "y")]).run(0.5)
             for e in ("python", "compiled")}  # fmt: skip
-    assert runs["compiled"].ok
+    assert runs["compiled"].ok, runs["compiled"].error
     np.testing.assert_array_equal(runs["compiled"].data.to_numpy(), runs["python"].data.to_numpy())
     # its binary needs libpython's symbols from the process that loads it
-    subprocess.run(["unzip", "-q", str(py_fmus[2]), "-d", str(tmp_path)], check=True)
+    subprocess.run(["unzip", "-q", str(py_fmus[version]), "-d", str(tmp_path)], check=True)
     (lib,) = (tmp_path / "binaries").rglob("*.so")
     undefined = subprocess.run(["nm", "-D", "--undefined-only", str(lib)], capture_output=True,
                                text=True, check=True).stdout  # fmt: skip
     assert "_Py_NoneStruct" in undefined and "Py_Initialize" in undefined
+    # so a system FMU, loaded by importers without Python, refuses it, naming the unit
+    for fmi in (2, 3):
+        with pytest.raises(ValueError, match=r"component lag: the binary of .* leaves "
+                           r"libpython's symbols undefined \(.*Py.*\): it runs in a Python "
+                           r"process"):  # fmt: skip
+            write_system_fmu(tmp_path / "sys.fmu", comps, [], 0.01, outputs=[("lag", "y")],
+                             fmi_version=fmi)  # fmt: skip
+    assert not (tmp_path / "sys.fmu").exists()
