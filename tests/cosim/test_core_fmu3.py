@@ -247,7 +247,7 @@ BAD_INSTANCES = [
     ("no resources", {"resource_path": "/nonexistent/"}, "cannot read /nonexistent/system.txt"),
 ]  # fmt: skip
 
-SCRIPT = r'''
+SCRIPT = r"""
 import ctypes, json, sys
 sys.path.insert(0, {tests!r})
 from fmi_driver import Driver3
@@ -339,7 +339,7 @@ if inst or not any("Co-Simulation only" in m for m in msgs):
 d.free()
 print(json.dumps(problems))
 assert problems == [], problems
-'''
+"""
 
 
 def sanitized_system_fmu(tmp_path: Path, unzip: Path) -> Path:
