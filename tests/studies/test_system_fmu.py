@@ -1,4 +1,4 @@
-"""The whole microgrid as one system FMU (issue 13): other importers get ``mgcosim run``.
+"""The whole microgrid as one system FMU (FMI 2.0 and 3.0): other importers get ``mgcosim run``.
 
 References: ``mgcosim run`` of the same scenario (the compiled engine; the Python engine
 agrees with it to the last bit, tests/cosim/test_engines.py) for the FMU stepped by fmpy's
@@ -135,6 +135,66 @@ def test_validate_fmu_finds_no_problem(built):
     assert {"resources/system.txt", "sources/mgcore.c", "sources/mgcore_fmi2.c"} <= files
     for kind in ("SynchronousGenerator", "InverterGenerator", "Network", "Supervisor"):
         assert f"resources/units/{kind}/modelDescription.xml" in files
+
+
+@pytest.fixture(scope="module")
+def built3(built, tmp_path_factory):
+    """The FMI 3.0 system FMU of single_event case 1 (``--fmi 3``), beside ``built``'s run."""
+    fmu = tmp_path_factory.mktemp("system_fmu3") / "single_event_case1_fmi3.fmu"
+    assert (
+        cli_main(["fmus", "system", str(SINGLE_EVENT), "--case", "1", "--fmi", "3", str(fmu)]) == 0
+    )
+    return fmu, built[1]
+
+
+def test_the_fmi3_system_fmu_is_valid_and_fmpy_reproduces_mgcosim_run(built3):
+    fmu, run = built3
+    assert validate_fmu(str(fmu)) == []
+    md = read_model_description(str(fmu))
+    assert md.fmiVersion == "3.0" and md.coSimulation is not None
+    names = {v.name: v for v in md.modelVariables}
+    assert names["net.sw[11]"].type == "Boolean" and names["sup.f_coi"].type == "Float64"
+    r = simulate_fmu(
+        str(fmu), step_size=H_IMPORTER, output_interval=H_IMPORTER, stop_time=25.0,
+        output=["sup.f_coi"],
+    )  # fmt: skip
+    a, b = common_points(r["time"], r["sup.f_coi"], run)
+    err = np.max(np.abs(a - b))
+    print(
+        f"fmpy (FMI 3.0, 10 ms) vs mgcosim run: {len(a)} common points, max |df_coi| = {err:.3g} Hz"
+    )
+    assert len(a) == 2501 and err <= 1e-9
+    assert np.ptp(a) > 0.05  # both operations move the frequency
+
+
+def test_ecos_loads_the_fmi3_system_fmu_and_reproduces_mgcosim_run(built3):
+    """Ecos (ecospy) steps the FMI 3.0 system FMU alone at 10 ms; its clock is t += h, so its
+    k-th sample sits at a time within rounding of k h: compared at k h."""
+    from orchestrator.cosim.interop import _ecospy
+
+    ecospy = _ecospy()
+    ecospy.EcosLib.set_log_level("err")
+    fmu, run = built3
+    structure = ecospy.EcosSimulationStructure()
+    structure.add_model("mg", str(fmu))
+    sim = ecospy.EcosSimulation(structure=structure, step_size=H_IMPORTER)
+    try:
+        assert sim.init()
+        n = round(25.0 / H_IMPORTER)
+        f = [sim.get_real("mg::sup.f_coi")]
+        for _ in range(n):
+            sim.step(1)
+            f.append(sim.get_real("mg::sup.f_coi"))
+    finally:
+        sim.terminate()
+        sim.free()
+    a, b = common_points(np.arange(n + 1) * H_IMPORTER, np.array(f), run)
+    err = np.max(np.abs(a - b))
+    print(
+        f"Ecos (FMI 3.0, 10 ms) vs mgcosim run: {len(a)} common points, max |df_coi| = {err:.3g} Hz"
+    )
+    assert len(a) == 2501 and err <= 1e-9
+    assert np.ptp(a) > 0.05
 
 
 def test_fmpy_compile_rebuilds_the_binary(built, tmp_path):
