@@ -17,7 +17,7 @@ co-simulation's wall time per step (the stepping loop of the fastest of three pr
 less the profile's clock reads; instantiation is set-up) and its real-time factor, and the
 time inside each kind of FMU and in the core; then the
 exponent b of cost ~ buses^b fitted (least squares in log-log) over the feeders, for the
-Network and for the whole step.  Targets (issue 17): b <= 1.2, the 1000-bus feeder >= 10x
+Network and for the whole step.  Targets: b <= 1.2, the 1000-bus feeder >= 10x
 faster than real time.  Set-up (building the system, compiling FMUs for a new size: cached
 after the first time) is printed apart and not part of the per-step figures.
 """
@@ -34,7 +34,8 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-import tomllib
+
+from orchestrator.cosim.files import loads_toml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).parent))
@@ -70,7 +71,7 @@ def _write_feeder(n: int, folder: Path) -> Path:
         lines += ["[[area]]", f'name = "{a["name"]}"', f"buses = {a['buses']!r}".replace("'", '"')]
     path = folder / f"syn{n}.toml"
     path.write_text("\n".join(lines) + "\n")
-    tomllib.loads(path.read_text())  # it parses
+    loads_toml(path.read_text())  # it parses
     return path
 
 

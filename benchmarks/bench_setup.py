@@ -1,4 +1,4 @@
-"""Per-run set-up: from the command to the first co-simulation step (issue 14, item 3).
+"""Per-run set-up: from the command to the first co-simulation step.
 
 Usage::
 

@@ -1,6 +1,6 @@
 /* Strict reader of the Network resource file (see netdata.h and README.md).
  *
- * The same rules are implemented in orchestrator/network.py (parse_resource); the tests
+ * The same rules are implemented in orchestrator/microgrid/network/resource.py (parse_resource); the tests
  * check that both accept and reject the same files.  Numbers are parsed here, not with
  * strtod, so that the result does not depend on the process locale.
  */

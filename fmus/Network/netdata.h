@@ -1,9 +1,10 @@
 /* Network resource file (format "mgcosim-network 1"): data and a strict reader.
  *
- * The format is documented in README.md of this folder (and in orchestrator/network.py, which
- * writes it).  The reader checks everything and never trusts the input: every violation gives
- * a message naming the line and the field, and the reader returns nonzero; it does not abort,
- * does not read past the buffer and frees what it allocated.  It does not depend on FMI.
+ * The format is documented in README.md of this folder (and in
+ * orchestrator/microgrid/network/resource.py, which writes it).  The reader checks everything
+ * and never trusts the input: every violation gives a message naming the line and the field,
+ * and the reader returns nonzero; it does not abort, does not read past the buffer and frees
+ * what it allocated.  It does not depend on FMI.
  */
 #ifndef NETDATA_H
 #define NETDATA_H

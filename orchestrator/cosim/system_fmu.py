@@ -60,6 +60,7 @@ from pathlib import Path
 from xml.sax.saxutils import escape, quoteattr
 
 from orchestrator.cosim import core
+from orchestrator.cosim.files import markdown_table, zip_folder
 from orchestrator.cosim.fmi import _parse_start
 from orchestrator.cosim.system import (
     Component,
@@ -379,13 +380,7 @@ def write_system_fmu(
         xml = render(name, guid, description, model_identifier, experiment, xml_vars,
                      output_index)  # fmt: skip
         (stage / "modelDescription.xml").write_text(xml)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp_out = out.with_name(out.name + ".part")
-        with zipfile.ZipFile(tmp_out, "w", zipfile.ZIP_DEFLATED) as zf:
-            for p in sorted(stage.rglob("*")):
-                if p.is_file():
-                    zf.write(p, p.relative_to(stage).as_posix())
-        tmp_out.replace(out)
+        zip_folder(stage, out)
     return out
 
 
@@ -521,8 +516,9 @@ def _uuid(text: str, blob: bytes) -> uuid.UUID:
 
 
 def _system_md(name, description, step, exposed, components) -> str:
-    lines = [f"# {name}", "", description, "", f"Internal step h = {step!r} s.", ""]
-    lines += ["| units |", "| --- |"] + [f"| {c.name}: {Path(c.fmu).name} |" for c in components]
-    lines += ["", "| value reference | variable | kind |", "| --- | --- | --- |"]
-    lines += [f"| {x.vr} | {x.name} | {x.kind} |" for x in exposed]
-    return "\n".join(lines) + "\n"
+    units = markdown_table(["units"], [[f"{c.name}: {Path(c.fmu).name}"] for c in components])
+    variables = markdown_table(
+        ["value reference", "variable", "kind"], [[x.vr, x.name, x.kind] for x in exposed]
+    )
+    head = [f"# {name}", "", description, "", f"Internal step h = {step!r} s.", ""]
+    return "\n".join([*head, units, "", variables]) + "\n"

@@ -30,7 +30,7 @@ def comparison(name: str) -> dict:
 @pytest.mark.parametrize("name", list(smallsignal.FIG8_OPERATIONS))
 @pytest.mark.parametrize("signal", ["df", "P_M", "P_IG", "P_L"])
 def test_linear_model_follows_the_co_simulation(name, signal):
-    # issue 7: RMS error relative to the peak below 5 %
+    # RMS error relative to the peak below 5 %
     assert comparison(name)[signal]["nrmse"] < 0.05
 
 

@@ -1,4 +1,4 @@
-"""The two engines of the master give the same results (issue 13).
+"""The two engines of the master give the same results.
 
 Reference: the Python engine (``engine="python"``, the loop in orchestrator/cosim/master.py)
 for the compiled core (``engine="compiled"``, fmus/core/).  Both make the same FMI calls with

@@ -203,7 +203,7 @@ def test_bad_systems_are_refused_with_the_name(tmp_path, engine):
         )
 
 
-# ---------------------------------------------------------------- issue 15, items 8-10
+# ------------------------------------------------------- delays at t0, lossy links, decimation
 
 
 def moved_source(delay=0.0, ordering="feedthrough", engine="python", **link):

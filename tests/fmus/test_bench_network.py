@@ -1,4 +1,4 @@
-"""benchmarks/bench_network.py checks the status of every fmi2 call (issue 15 item 22).
+"""benchmarks/bench_network.py checks the status of every fmi2 call.
 
 The benchmark drives the Network FMU through raw ctypes calls; a call that fails must stop
 it with the call and the FMU's message, not go on timing an instance in the error state.

@@ -96,7 +96,7 @@ def test_model_description_is_valid():
 
 @pytest.mark.parametrize("interface", ["CoSimulation", "ModelExchange"])
 def test_flat_run(interface):
-    # issue 3: 10 s against a fixed voltage source, |dP| < 1e-7 pu, f_meas within 1e-9 pu
+    # 10 s against a fixed voltage source, |dP| < 1e-7 pu, f_meas within 1e-9 pu
     r = checks.flat_run_ig(interface, stop=10.0)
     print(interface, r.drift)
     assert r.drift["dP_IG [pu]"] < 1e-7, r.drift

@@ -15,7 +15,7 @@ References (independent of the FMU's C code):
   NR-initiating step.
 * Stability: ``numpy.roots`` of the denominator against the FMU's Routh test.
 
-Tolerances are relative to the peak of each reference signal (issue 5: 1e-6).
+Tolerances are relative to the peak of each reference signal (1e-6).
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from orchestrator.cosim import fmus
 from orchestrator.microgrid import supervisor as sup
 
 KIND = "Supervisor"
-REL_TOL = 1e-6  # issue 5, relative to the peak of the reference
+REL_TOL = 1e-6  # relative to the peak of the reference
 
 # Table II
 P_F, I_F, T_L, T_H, T_S = 1.0, 2.0, 0.58, 0.01, 0.5
@@ -245,7 +245,7 @@ def test_flat_run_can_fail():
 
 
 def test_coi_and_sfc_response_to_speed_inputs_continuous(unzip):
-    """Each SFC output against python-control with the sampling off (issue 5)."""
+    """Each SFC output against python-control with the sampling off."""
     h, n = 1e-3, 4000
     M = [2.0, 3.0, 1.5, 2.5]
     SR = [0.42, 0.30, 0.50, 0.46]
@@ -331,7 +331,7 @@ def step_ref(tf, t, t_on):
 
 
 def test_ffc_step_response_continuous(unzip):
-    """Each FFC output's response to an NR step equals python-control's (issue 5)."""
+    """Each FFC output's response to an NR step equals python-control's."""
     (sg1, ig1), _ = nr_step_case()
     assert max(len(control.poles(x)) for x in sg1) == 7
     h, n = 1e-3, 3000

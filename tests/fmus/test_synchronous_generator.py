@@ -47,7 +47,7 @@ def t_g(s, p):
 
 @pytest.mark.parametrize("interface", ["CoSimulation", "ModelExchange"])
 def test_flat_run(interface):
-    # issue 2: P0 = 0.6, Q0 = 0.2 on the rating, V0 = 1.0, 10 s against a fixed source
+    # P0 = 0.6, Q0 = 0.2 on the rating, V0 = 1.0, 10 s against a fixed source
     r = checks.flat_run_sg(interface, stop=10.0)
     assert r.drift["speed deviation [pu]"] < 1e-9, r.drift
     assert r.drift["dP_e [pu]"] < 1e-7, r.drift

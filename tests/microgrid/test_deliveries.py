@@ -1,4 +1,4 @@
-"""FFC deliveries over the scenario's communication link (issue 15, item 9).
+"""FFC deliveries over the scenario's communication link.
 
 Reference: the link model's arithmetic (a delivery sent at the operation time t arrives at
 t + dT_d); a delivery that would arrive after the run's end is not part of the run.

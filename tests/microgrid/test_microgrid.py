@@ -25,7 +25,7 @@ SCENARIOS = ROOT / "scenarios"
 
 
 def test_flat_run_20_s():
-    # issue 6: the whole microgrid from its power flow, 20 s, no events: |df| < 1e-6 Hz
+    # the whole microgrid from its power flow, 20 s, no events: |df| < 1e-6 Hz
     scn = scenario.load(SCENARIOS / "flat.toml")
     assert scn.stop_time == 20.0 and not scn.operations
     r = ffc.run_with_ffcs(scn.with_changes(record=("sup.df", "net.P_load")))
@@ -51,7 +51,7 @@ def single_event(case: int) -> dict:
 
 
 def test_case1_cuts_the_frequency_deviation_by_80_percent():
-    # issue 8 (quick settings): case 1 cuts df_pk and df_rms by >= 80 % against case 2
+    # quick settings: case 1 cuts df_pk and df_rms by >= 80 % against case 2
     c1, c2 = single_event(1), single_event(2)
     cut_pk = 1 - c1["df_pk"] / c2["df_pk"]
     cut_rms = 1 - c1["df_rms"] / c2["df_rms"]

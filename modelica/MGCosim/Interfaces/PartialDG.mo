@@ -17,7 +17,7 @@ partial model PartialDG "Distributed generator as the FMUs see it: terminal volt
   output Types.PerUnit I_re "Norton current injection, real part (pu on S_base); from states only";
   output Types.PerUnit I_im "Norton current injection, imaginary part (pu on S_base); from states only";
   annotation (Documentation(info = "<html><p>Common interface of the SynchronousGenerator and
-InverterGenerator FMUs (DESIGN.md section 2): inputs V_re, V_im, dFR; outputs the Norton
+InverterGenerator FMUs (fmus/README.md): inputs V_re, V_im, dFR; outputs the Norton
 current I_re, I_im computed from states only. The Norton admittance G_N + jB_N of each unit is
 a parameter the network folds into its admittance matrix.</p></html>"));
 end PartialDG;

@@ -57,7 +57,7 @@ equation
   P_loss = line12.p.vr * line12.p.ir + line12.p.vi * line12.p.ii + line12.n.vr * line12.n.ir + line12.n.vi * line12.n.ii
          + line23.p.vr * line23.p.ir + line23.p.vi * line23.p.ii + line23.n.vr * line23.n.ir + line23.n.vi * line23.n.ii;
   annotation (Documentation(info = "<html><p>Same modelling as the Network FMU
-(DESIGN.md section 3): positive-sequence pi lines, ZIP loads with the constant-impedance
+(fmus/Network/README.md): positive-sequence pi lines, ZIP loads with the constant-impedance
 fallback below V_lo, DG Norton current injections with their Norton admittances. Bus 4 has
 no path to a source while the switch is open, so its voltage is 0 and its load draws
 nothing; closing the switch picks its load up at once.</p></html>"));

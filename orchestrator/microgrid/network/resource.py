@@ -95,8 +95,9 @@ def format_resource(model: NetworkModel) -> str:
     """Render the resource file (format version 1, see the module docstring)."""
     out = [
         f"{RESOURCE_FORMAT} {RESOURCE_VERSION}",
-        "# Network FMU resource file, written by orchestrator/microgrid/network.py (do not edit).",
-        "# Format: see the docstring of orchestrator/microgrid/network.py and "
+        "# Network FMU resource file, written by orchestrator/microgrid/network/resource.py "
+        "(do not edit).",
+        "# Format: see the docstring of orchestrator/microgrid/network/resource.py and "
         "fmus/Network/README.md.",
         "# All values in system per unit on the base below.",
         f"name {model.name}",
