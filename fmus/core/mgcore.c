@@ -1,4 +1,5 @@
-/* The mgcore.h API of the compiled engine: create, start, advance, rows, failure, profile. */
+/* The mgcore.h API of the compiled engine: create, start, advance, rows (read and cleared in
+ * bounded chunks), failure, profile. */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -110,6 +111,7 @@ MGC_API int mgc_advance(mgc_system *s, long max_steps, long *done) {
         return MGC_INVALID;
     }
     for (k = 0; k < max_steps; k++) {
+        if (core_rows_full(s)) break; /* the caller reads the rows first */
         rc = core_step(s);
         if (rc == MGC_FINISHED) {
             s->state = 5;
@@ -137,6 +139,15 @@ MGC_API long mgc_rows(const mgc_system *s) { return s ? s->nrows : 0; }
 MGC_API int mgc_columns(const mgc_system *s) { return s ? s->nrec : 0; }
 MGC_API const double *mgc_times(const mgc_system *s) { return s ? s->times : NULL; }
 MGC_API const double *mgc_values(const mgc_system *s) { return s ? s->rows : NULL; }
+
+MGC_API void mgc_clear_rows(mgc_system *s) {
+    if (s) s->nrows = 0;
+}
+
+MGC_API int mgc_set_row_capacity(mgc_system *s, long cap) {
+    if (!s) return MGC_INVALID;
+    return core_set_row_capacity(s, cap) ? MGC_INVALID : MGC_OK;
+}
 
 MGC_API int mgc_error_info(const mgc_system *s, const char **unit, const char **call,
                            double *time, int *status, const char **message) {

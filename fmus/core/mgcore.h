@@ -63,10 +63,18 @@ MGC_API int mgc_advance(mgc_system *s, long max_steps, long *done);
 MGC_API void mgc_stop(mgc_system *s);
 
 MGC_API long mgc_steps(const mgc_system *s);
+/* The rows recorded since the last mgc_clear_rows (all of them if it is never called). */
 MGC_API long mgc_rows(const mgc_system *s);
 MGC_API int mgc_columns(const mgc_system *s);
 MGC_API const double *mgc_times(const mgc_system *s);
 MGC_API const double *mgc_values(const mgc_system *s); /* rows x columns, row-major */
+/* Drop the rows held (after reading them): the next row recorded is row 0 again. */
+MGC_API void mgc_clear_rows(mgc_system *s);
+/* Hold at most cap rows (0, the default: as many as the run records).  mgc_advance then
+ * returns MGC_OK before a step while cap rows are held (*done may be below max_steps, even
+ * 0): the caller reads them, calls mgc_clear_rows and advances again, so a run of any length
+ * is recorded in bounded memory.  MGC_INVALID for cap < 0 or below the rows held. */
+MGC_API int mgc_set_row_capacity(mgc_system *s, long cap);
 
 /* The failed FMU call: unit name, call (e.g. "fmi2SetReal(V_re)"), time, FMI status and the
  * unit's last log message.  Returns 0 if nothing failed. */

@@ -321,9 +321,9 @@ struct mgc_system {
     /* forwarded values (system FMU inputs and parameters) */
     SetOp *fw;
     int nfw, capfw;
-    /* recorded rows */
+    /* recorded rows (since the last mgc_clear_rows); at most rowcap of them if rowcap > 0 */
     double *times, *rows;
-    long nrows, caprows;
+    long nrows, caprows, rowcap;
     /* the failure */
     int err_set;
     char err_unit[256], err_call[512], err_msg[MGC_MSG];
@@ -504,6 +504,8 @@ int core_apply_due(mgc_system *s, double t);
 /* --------------------------------------------------------- recording (mgcore_record.c) */
 
 int core_record(mgc_system *s); /* the present point's row, if it is recorded */
+int core_rows_full(const mgc_system *s); /* the row buffer holds rowcap rows: flush first */
+int core_set_row_capacity(mgc_system *s, long cap); /* bound the buffer (0: unbounded) */
 
 /* ----------------------------------------------------------- the run (mgcore_step.c) */
 

@@ -43,11 +43,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from orchestrator.cosim import fmus
 from orchestrator.cosim.delays import LinkModel
 from orchestrator.cosim.fmi import _parse_start
+from orchestrator.cosim.results import ResultWriter
 from orchestrator.cosim.system import (
     Component,
     Connection,
@@ -167,6 +167,8 @@ def _lib() -> ctypes.CDLL:
         "mgc_columns": (c_int, [p]),
         "mgc_times": (ctypes.POINTER(dbl), [p]),
         "mgc_values": (ctypes.POINTER(dbl), [p]),
+        "mgc_clear_rows": (None, [p]),
+        "mgc_set_row_capacity": (c_int, [p, c_long]),
         "mgc_error_info": (
             c_int,
             [
@@ -566,11 +568,16 @@ class CoreSystem:
         """The FMI calls of one communication point, one action a line."""
         return self._lib.mgc_plan(self._h).decode()
 
-    def grid(self) -> np.ndarray:
-        """The communication points of the run."""
+    def n_points(self) -> int:
+        """How many communication points the run has (counted, none kept)."""
         n = self._lib.mgc_grid(self._h, None, 0)
         if n < 0:
             raise CoreError(self.message)
+        return n
+
+    def grid(self) -> np.ndarray:
+        """The communication points of the run."""
+        n = self.n_points()
         out = np.empty(n)
         self._lib.mgc_grid(self._h, out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), n)
         return out
@@ -605,14 +612,31 @@ class CoreSystem:
     def steps(self) -> int:
         return self._lib.mgc_steps(self._h)
 
-    def rows(self) -> tuple[np.ndarray, np.ndarray]:
-        """(times, values) recorded so far."""
+    @property
+    def n_rows(self) -> int:
+        """The rows the core holds (recorded since the last :meth:`clear_rows`)."""
+        return self._lib.mgc_rows(self._h)
+
+    def rows(self, copy: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """(times, values) the core holds; ``copy=False``: views of the core's buffer,
+        valid until the next :meth:`advance`, :meth:`clear_rows` or :meth:`free`."""
         n, m = self._lib.mgc_rows(self._h), self._lib.mgc_columns(self._h)
         if n == 0:
             return np.empty(0), np.empty((0, m))
-        t = np.ctypeslib.as_array(self._lib.mgc_times(self._h), shape=(n,)).copy()
+        t = np.ctypeslib.as_array(self._lib.mgc_times(self._h), shape=(n,))
         v = np.ctypeslib.as_array(self._lib.mgc_values(self._h), shape=(n * max(m, 1),))
-        return t, v[: n * m].reshape(n, m).copy()
+        v = v[: n * m].reshape(n, m)
+        return (t.copy(), v.copy()) if copy else (t, v)
+
+    def clear_rows(self) -> None:
+        """Drop the rows held (after reading them)."""
+        self._lib.mgc_clear_rows(self._h)
+
+    def set_row_capacity(self, cap: int) -> None:
+        """Hold at most ``cap`` rows (0: unbounded): :meth:`advance` then stops early while
+        the buffer is full, until :meth:`clear_rows`."""
+        if self._lib.mgc_set_row_capacity(self._h, int(cap)) != _OK:
+            raise CoreError(self.message)
 
     def error(self) -> SimulationError | None:
         """The failed FMU call, if any."""
@@ -714,16 +738,22 @@ def run_compiled(
     profile: bool = False,
     notes: dict | None = None,
     record_point: str = "mixed",
+    out: Path | None = None,
+    chunk_rows: int | None = None,
 ) -> Result:
     """Run a system with the compiled core (what ``Master(engine="compiled").run`` does).
 
     Parameters are those of :class:`~orchestrator.cosim.master.Master` and its ``run``;
-    ``profile`` times every FMU call (:attr:`Result.profile`).
+    ``profile`` times every FMU call (:attr:`Result.profile`).  The core holds at most
+    ``chunk_rows`` recorded rows (:meth:`CoreSystem.set_row_capacity`); each full buffer
+    goes to the :class:`~orchestrator.cosim.results.ResultWriter` (``out``'s
+    ``results.parquet``, or memory without ``out``) and is cleared.
 
     Returns
     -------
     Result
-        Never raises for an FMU failure: the error and the rows recorded up to it.
+        Never raises for an FMU failure: the error and the rows recorded up to it (in
+        ``out/results.parquet`` when ``out`` is given).
 
     Raises
     ------
@@ -769,24 +799,32 @@ def run_compiled(
         core.set_profile(profile)
         bar = None
         # the grid's length before start: walking the grid resets the core's step pointer
-        n_steps = len(core.grid()) - 1 if progress else 0
+        n_steps = core.n_points() - 1 if progress else 0
+        writer = ResultWriter(cols, out, chunk_rows)
+        core.set_row_capacity(writer.chunk_rows)
         rc = core.start()
         t_loop = _time.perf_counter()
         if rc == _OK and progress:
             from tqdm import tqdm
 
             bar = tqdm(total=n_steps, unit="step", desc="co-simulation", leave=False, disable=None)
+        ended = False
         try:
             while rc == _OK:
                 rc, done = core.advance(2000)
                 if bar is not None:
                     bar.update(done)
+                if core.n_rows >= writer.chunk_rows:
+                    _flush(core, writer)
+            ended = True
         finally:
             if bar is not None:
                 bar.close()
+            # the rows up to the end, or up to the failure
+            _flush(core, writer)
+            writer.close(create=ended)
         t_end = _time.perf_counter()
         error = core.error() if rc == _FMU_ERROR else None
-        times, values = core.rows()
         steps = core.steps
         counts = core.counts()
         prof = core.profile() if profile else None
@@ -796,8 +834,23 @@ def run_compiled(
             prof["loop_wall_s"] = t_end - t_loop
     finally:
         core.free()
-    data = pd.DataFrame(values, index=pd.Index(times, name="time"), columns=cols)
-    result = Result(data, error, steps, _time.perf_counter() - wall, dict(notes or {}))
+    data = writer.frame() if out is None else None
+    result = Result(
+        data,
+        error,
+        steps,
+        _time.perf_counter() - wall,
+        dict(notes or {}),
+        path=writer.path,
+        write_time=writer.write_time,
+    )
     result.profile = prof
     result.counts = counts
     return result
+
+
+def _flush(core: CoreSystem, writer: ResultWriter) -> None:
+    """Hand the rows the core holds to the writer and clear them."""
+    times, values = core.rows(copy=False)
+    writer.append(times, values)
+    core.clear_rows()

@@ -45,11 +45,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from orchestrator.cosim import core
 from orchestrator.cosim.delays import DelayLine
 from orchestrator.cosim.fmi import Unit2, Unit3, Writer, open_unit
+from orchestrator.cosim.results import ResultWriter
 from orchestrator.cosim.system import (
     Component,
     Connection,
@@ -548,6 +548,7 @@ class Master:
         events: Sequence[Event] = (),
         start_time: float = 0.0,
         out: Path | None = None,
+        chunk_rows: int | None = None,
     ) -> Result:
         """Run from ``start_time`` to ``stop_time``; never raises for an FMU failure.
 
@@ -558,12 +559,19 @@ class Master:
             Values set at exact times (they become communication points).
         start_time : float
         out : Path, optional
-            Folder for ``results.parquet`` (and ``error.json`` if the run failed), written
-            also when the run fails, with what was computed up to the failure.
+            Folder for ``results.parquet`` (and ``error.json`` if the run failed): the
+            recorded rows are written into it as the run goes, in chunks, and what was
+            recorded up to a failure stays in it.  Without it, the rows are kept in memory
+            (:attr:`Result.data`).
+        chunk_rows : int, optional
+            The most rows held before they are written (one Parquet row group); default
+            :func:`~orchestrator.cosim.results.chunk_rows_for` of the recorded columns.
 
         Returns
         -------
         Result
+            With ``out``, a streamed result: its ``data`` is read back from the file when
+            asked for (:class:`~orchestrator.cosim.system.Result`).
         """
         if not (stop_time > start_time):
             raise ValueError(f"stop_time = {stop_time!r} must be > start_time = {start_time!r}")
@@ -588,11 +596,13 @@ class Master:
                 profile=self.profile,
                 notes=self.notes,
                 record_point=self.record_point,
+                out=out,
+                chunk_rows=chunk_rows,
             )
         else:
-            result = self._run_python(stop_time, events, start_time)
+            result = self._run_python(stop_time, events, start_time, out, chunk_rows)
         if out is not None:
-            write_result(result, out)
+            write_result(result, out)  # the rows are there: error.json
         return result
 
     def plan_text(self) -> str:
@@ -643,19 +653,29 @@ class Master:
         infos = {c.name: unit_info(c.name, c.fmu) for c in self.components}
         return default_record(self.components, infos)
 
-    def _run_python(self, stop_time: float, events: list[Event], start_time: float) -> Result:
-        """The Python engine's loop."""
+    def _run_python(
+        self,
+        stop_time: float,
+        events: list[Event],
+        start_time: float,
+        out: Path | None = None,
+        chunk_rows: int | None = None,
+    ) -> Result:
+        """The Python engine's loop; its recorded rows go to a
+        :class:`~orchestrator.cosim.results.ResultWriter` a chunk at a time."""
         wall = _time.perf_counter()
         grid = time_grid(start_time, stop_time, self.step, [e.time for e in events])
         recorded = record_mask(grid, start_time, self.step, self.decimation)
-        n_rec = int(recorded.sum())
         cols = [f"{c}.{v}" for c, v in self._record_list()]
-        rows = np.full((n_rec, len(cols)), np.nan)
-        times = np.full(n_rec, np.nan)
+        writer = ResultWriter(cols, out, chunk_rows)
+        cap = max(1, min(writer.chunk_rows, int(recorded.sum())))
+        rows = np.full((cap, len(cols)), np.nan)
+        times = np.full(cap, np.nan)
         error: SimulationError | None = None
         k_done = 0
         rec = 0
         bar = None
+        ended = False
         try:
             self._instantiate(start_time)
             self._build()
@@ -691,6 +711,9 @@ class Master:
                     times[rec] = t
                     rows[rec] = self.bus_view[self.record_idx]
                     rec += 1
+                    if rec == cap:
+                        writer.append(times, rows)
+                        rec = 0
                 h = t_next - t
                 for do_step, c, u in steps:
                     if do_step is None:
@@ -708,8 +731,10 @@ class Master:
                 times[rec] = t
                 rows[rec] = self.bus_view[self.record_idx]
                 rec += 1
+            ended = True
         except SimulationError as exc:
             error = exc
+            ended = True
         finally:
             if bar is not None:
                 bar.close()
@@ -717,8 +742,18 @@ class Master:
             for u in self.units.values():
                 u.free()
             self.units.clear()
-        data = pd.DataFrame(rows[:rec], index=pd.Index(times[:rec], name="time"), columns=cols)
-        result = Result(data, error, k_done, _time.perf_counter() - wall, dict(self.notes))
+            # the rows up to the end, or up to the failure
+            writer.append(times[:rec], rows[:rec])
+            writer.close(create=ended)
+        result = Result(
+            writer.frame() if out is None else None,
+            error,
+            k_done,
+            _time.perf_counter() - wall,
+            dict(self.notes),
+            path=writer.path,
+            write_time=writer.write_time,
+        )
         result.counts = counts
         return result
 

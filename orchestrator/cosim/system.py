@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from orchestrator.cosim import results
 from orchestrator.cosim.delays import LinkModel
 from orchestrator.cosim.units import CONNECTABLE, UnitInfo, feedthrough_inputs, unit_info
 
@@ -173,26 +174,126 @@ class SimulationError(RuntimeError):
         }
 
 
-@dataclass
 class Result:
-    """What a run produced: recorded values (time index), and the error if it failed."""
+    """What a run produced: its recorded values (time index) and the error if it failed.
 
-    data: pd.DataFrame
-    error: SimulationError | None
-    steps: int
-    wall_time: float
-    #: what the system's builder wants the run's summary to show (``Master(notes=...)``)
-    notes: dict = field(default_factory=dict)
-    #: time inside the unit FMUs' calls (compiled engine with ``profile=True``), see
-    #: :meth:`orchestrator.cosim.core.CoreSystem.profile`
-    profile: dict | None = None
-    #: per unit, what the Python engine counted: FMI 3.0 event-mode entries
-    #: (``event_mode``) and Intermediate Update callbacks (``intermediate_updates``)
-    counts: dict = field(default_factory=dict)
+    A run with an output folder streamed its rows into ``results.parquet`` as it went
+    (:class:`~orchestrator.cosim.results.ResultWriter`) and holds none of them: its
+    :attr:`data` is read back from the file when first asked for (and then kept), so for a
+    long run prefer :meth:`chunks` (bounded memory) and :attr:`rows` / :attr:`columns`
+    (read from the file's footer).  A run without an output folder holds its frame.
+
+    Parameters
+    ----------
+    data : DataFrame, optional
+        The recorded values (time index); None for a streamed run (then ``path``).
+    error : SimulationError or None
+    steps : int
+    wall_time : float
+        Seconds of the run (writing its results included).
+    notes : dict, optional
+    path : Path, optional
+        The results file of a streamed run.
+    write_time : float
+        Seconds the run spent handing its rows to the writer (converting and writing).
+
+    Attributes
+    ----------
+    profile : dict or None
+        Time inside the unit FMUs' calls (compiled engine with ``profile=True``), see
+        :meth:`orchestrator.cosim.core.CoreSystem.profile`.
+    counts : dict
+        Per unit, what the Python engine counted: FMI 3.0 event-mode entries
+        (``event_mode``) and Intermediate Update callbacks (``intermediate_updates``).
+    """
+
+    def __init__(
+        self,
+        data: pd.DataFrame | None,
+        error: SimulationError | None,
+        steps: int,
+        wall_time: float,
+        notes: dict | None = None,
+        profile: dict | None = None,
+        counts: dict | None = None,
+        *,
+        path: Path | None = None,
+        write_time: float = 0.0,
+    ):
+        if data is None and path is None:
+            raise ValueError("a Result needs its data or the path of its results file")
+        self._data = data
+        self.path = None if path is None else Path(path)
+        self.error = error
+        self.steps = steps
+        self.wall_time = wall_time
+        #: what the system's builder wants the run's summary to show (``Master(notes=...)``)
+        self.notes = dict(notes or {})
+        self.profile = profile
+        self.counts = dict(counts or {})
+        self.write_time = write_time
 
     @property
     def ok(self) -> bool:
         return self.error is None
+
+    @property
+    def data(self) -> pd.DataFrame:
+        """The recorded values, time index (a streamed run's are read from its file once)."""
+        if self._data is None:
+            self._data = results.read_frame(self.path)
+        return self._data
+
+    @property
+    def streamed(self) -> bool:
+        """Whether the rows are in a file and not (yet) in memory."""
+        return self._data is None
+
+    @property
+    def rows(self) -> int:
+        """How many rows were recorded."""
+        return len(self._data) if self._data is not None else results.row_count(self.path)
+
+    @property
+    def columns(self) -> list[str]:
+        """The recorded columns (``component.variable``)."""
+        if self._data is not None:
+            return list(self._data.columns)
+        return results.column_names(self.path)
+
+    def chunks(self, columns=None, rows: int | None = None):
+        """The recorded values as DataFrames (time index) of at most ``rows`` rows, in order.
+
+        A streamed run's are read from its file (its row groups by default), so memory
+        holds one chunk at a time.
+
+        Parameters
+        ----------
+        columns : sequence of str, optional
+            Only these (default all).
+        rows : int, optional
+
+        Returns
+        -------
+        iterator of DataFrame
+        """
+        if self._data is None:
+            return results.iter_chunks(self.path, columns, rows)
+        d = self._data if columns is None else self._data[list(columns)]
+        n = rows or max(len(d), 1)
+        return (d.iloc[k : k + n] for k in range(0, len(d), n))
+
+    def decimated(self, columns=None, bins: int = results.ENVELOPE_BINS) -> pd.DataFrame:
+        """A view of the run for a figure: the min/max envelope of ``columns`` in ``bins``
+        bins of rows (:func:`~orchestrator.cosim.results.envelope`), from :meth:`chunks`."""
+        return results.envelope(self.chunks(columns), self.rows, bins)
+
+    def __repr__(self) -> str:
+        where = f"streamed to {self.path}" if self._data is None else "in memory"
+        return (
+            f"Result(ok={self.ok}, steps={self.steps}, rows={self.rows}, {where}, "
+            f"wall_time={self.wall_time:.3g} s)"
+        )
 
 
 def check_connections(connections: Iterable[Connection], infos: dict[str, UnitInfo]) -> None:
@@ -332,10 +433,20 @@ def record_mask(grid: np.ndarray, t0: float, step: float, decimation: int) -> np
 
 
 def write_result(result: Result, out: Path) -> None:
-    """Write ``results.parquet`` (and ``error.json`` when the run failed) into ``out``."""
+    """Write ``results.parquet`` (and ``error.json`` when the run failed) into ``out``.
+
+    A run streamed into ``out`` has its results there already: only ``error.json`` is
+    written (or an old one removed).  Any other run's rows are written as a streamed run's
+    are (:class:`~orchestrator.cosim.results.ResultWriter`), in chunks.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    result.data.reset_index().to_parquet(out / "results.parquet", index=False)
+    target = out / results.RESULTS_FILE
+    if result.path is None or result.path.resolve() != target.resolve():
+        writer = results.ResultWriter(result.columns, out)
+        for chunk in result.chunks(rows=writer.chunk_rows):
+            writer.append(chunk.index.to_numpy(dtype=np.float64), chunk.to_numpy(np.float64))
+        writer.close()
     err = out / "error.json"
     if result.error is not None:
         err.write_text(json.dumps(result.error.to_dict(), indent=2))
