@@ -108,7 +108,9 @@ def _run(args: argparse.Namespace) -> int:
         raise CliError(f"{given}: {exc}") from None
     if left_out:
         print(f"mgcosim: {overrides.left_out_line(scn.stop_time, left_out)}", file=sys.stderr)
-    result = runner.run_to_folder(scn, args.out, progress=not args.no_progress)
+    result = runner.run_to_folder(
+        scn, args.out, progress=not args.no_progress, csv=args.csv or None
+    )
     print((Path(args.out) / "metrics.md").read_text())
     if result.error:
         print(f"mgcosim: run failed: {result.error}", file=sys.stderr)
@@ -143,6 +145,7 @@ def _ssp_run(args: argparse.Namespace) -> int:
         ordering=args.ordering,
         progress=not args.no_progress,
         record_point=args.record_point,
+        csv=args.csv,
     )
     print((Path(args.out) / "metrics.md").read_text())
     if result.error:
@@ -273,7 +276,8 @@ def build_parser() -> argparse.ArgumentParser:
         "run",
         help="run one scenario (TOML) and write results, a plot and metrics",
         description="Run one co-simulation scenario (see scenarios/README.md) and write "
-        "results.parquet/.csv, run.png and metrics.json/.md into --out.",
+        "results.parquet (as the run goes; docs/results.md), run.png and metrics.json/.md "
+        "into --out (results.csv too with --csv).",
     )
     r.add_argument("scenario", metavar="SCENARIO.toml")
     r.add_argument("--out", required=True, metavar="DIR", help="output folder")
@@ -286,6 +290,9 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["compiled", "python"],
         help="the loop that steps the FMUs: the compiled core (the default) or the Python "
         "reference loop (same results)",
+    )
+    r.add_argument(
+        "--csv", action="store_true", help="also write results.csv (or csv = true in the scenario)"
     )
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.set_defaults(func=_run)
@@ -332,8 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
         "run",
         help="run any SSP 1.0 system of FMI 2.0 / 3.0 Co-Simulation FMUs (docs/ssp-run.md)",
         description="Run an SSP 1.0 system (.ssp, .ssd, or a folder with SystemStructure.ssd) "
-        "of FMI 2.0 and 3.0 Co-Simulation FMUs and write results.parquet/.csv, run.png and "
-        "metrics.json/.md into --out. A bad system is one error line (exit 2).",
+        "of FMI 2.0 and 3.0 Co-Simulation FMUs and write results.parquet (as the run goes; "
+        "docs/results.md), run.png and metrics.json/.md into --out (results.csv too with "
+        "--csv). A bad system is one error line (exit 2).",
     )
     sr.add_argument("system", metavar="SYSTEM")
     sr.add_argument("--out", required=True, metavar="DIR", help="output folder")
@@ -355,6 +363,7 @@ def build_parser() -> argparse.ArgumentParser:
         "samples), after them (as Ecos does), or link sources before and the rest after "
         "(default); the Python engine runs the other two",
     )
+    sr.add_argument("--csv", action="store_true", help="also write results.csv")
     sr.add_argument("--no-progress", action="store_true", help="no progress bar")
     sr.set_defaults(func=_ssp_run)
     sp.set_defaults(func=lambda a: (sp.print_help(), 0)[1])

@@ -5,10 +5,11 @@ results, a plot and a summary (``docs/ssp-run.md``).
 never next to it) and checks it against its FMUs: every connector the SSD declares is a
 variable of the FMU with the same causality, type and unit, every connection joins an
 output to an input of one kind and unit (:func:`~orchestrator.cosim.system.check_connections`).
-:func:`run_ssp` runs it and writes into ``out``: ``results.parquet`` / ``results.csv`` (every
-output of every unit, time index), ``run.png``, ``metrics.json`` / ``metrics.md`` (engine,
-ordering, step, steps, wall time, the FMU floor where the engine measures it) and
-``error.json`` when an FMU call failed.
+:func:`run_ssp` runs it and writes into ``out``: ``results.parquet`` (every output of every
+unit, a ``time`` column; written as the run goes, ``docs/results.md``), ``results.csv`` only
+when asked for, ``run.png``, ``metrics.json`` / ``metrics.md`` (engine, ordering, step,
+steps, wall time, the FMU floor where the engine measures it) and ``error.json`` when an
+FMU call failed.
 
 Examples
 --------
@@ -34,7 +35,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from orchestrator.cosim import interop, ssp, units
+from orchestrator.cosim import interop, results, ssp, units
 from orchestrator.cosim.master import ENGINES, ORDERINGS, Master
 from orchestrator.cosim.system import Result, check_connections
 from orchestrator.cosim.units import CONNECTABLE
@@ -133,6 +134,7 @@ def run_ssp(
     ordering: str = "feedthrough",
     progress: bool = False,
     record_point: str = "mixed",
+    csv: bool = False,
 ) -> tuple[Result, dict]:
     """Run an SSP system and write its results into ``out``.
 
@@ -151,6 +153,8 @@ def run_ssp(
     progress : bool
     record_point : {"mixed", "before-inputs", "after-inputs"}
         Where the Jacobi ordering records (:class:`~orchestrator.cosim.master.Master`).
+    csv : bool
+        Also write ``results.csv`` (from ``results.parquet``, a row group at a time).
 
     Returns
     -------
@@ -203,7 +207,8 @@ def run_ssp(
     finally:
         units.forget(work)
         shutil.rmtree(work, ignore_errors=True)
-    result.data.to_csv(out / "results.csv")
+    if csv:
+        results.write_csv(result.path, out / results.CSV_FILE)
     floor = result.profile["floor_s"] if result.profile else None
     summary = {
         "system": system.name,
@@ -222,6 +227,7 @@ def run_ssp(
         "events_after_stop": len(dropped),
         "steps": result.steps,
         "wall_time_s": result.wall_time,
+        "write_time_s": result.write_time,
         "total_time_s": total,
         "fmu_floor_s": floor,
         "counts": result.counts,
@@ -251,20 +257,28 @@ def run_ssp(
     if result.error:
         lines += ["", f"**The run failed:** {result.error}"]
     (out / "metrics.md").write_text("\n".join(lines) + "\n")
-    if len(result.data) > 1:
-        plot_recorded(result.data, out / "run.png", title=system.name or Path(path).name)
+    if result.rows > 1:
+        plot_recorded(result, out / "run.png", title=system.name or Path(path).name)
     return result, summary
 
 
 def plot_recorded(
-    data: pd.DataFrame, path, title: str = "", max_panels: int = 12, max_lines: int = 8
+    data: pd.DataFrame | Result,
+    path,
+    title: str = "",
+    max_panels: int = 12,
+    max_lines: int = 8,
 ) -> Path:
     """One panel per component (its recorded variables against time), PNG.
 
+    Each line is the min/max envelope of its values with one bin per pixel column
+    (:func:`~orchestrator.cosim.results.envelope`): no peak is lost, and a streamed run is
+    read from its file a chunk at a time.
+
     Parameters
     ----------
-    data : pandas.DataFrame
-        Columns ``component.variable``, time index.
+    data : pandas.DataFrame or Result
+        Columns ``component.variable``, time index; or a run's result.
     path : path-like
     title : str
     max_panels : int
@@ -286,15 +300,21 @@ def plot_recorded(
         groups.setdefault(col.split(".", 1)[0], []).append(col)
     names = list(groups)[:max_panels]
     left_out = len(groups) - len(names)
-    fig, axes = plt.subplots(len(names), 1, figsize=(9, 1.2 + 1.9 * len(names)), sharex=True,
-                             squeeze=False)  # fmt: skip
-    # at most ~2000 points a line: a figure, not the data (that is results.parquet)
-    every = max(1, len(data) // 2000)
-    t = data.index.to_numpy()[::every]
+    width_in, dpi = 9, 100
+    # a figure, not the data (that is results.parquet): the min/max envelope of what is
+    # drawn, one bin per pixel column, read a chunk at a time
+    drawn = [c for n in names for c in groups[n][:max_lines]]
+    if isinstance(data, pd.DataFrame):
+        view = results.envelope([data[drawn]], len(data), width_in * dpi)
+    else:
+        view = data.decimated(drawn, width_in * dpi)
+    fig, axes = plt.subplots(len(names), 1, figsize=(width_in, 1.2 + 1.9 * len(names)),
+                             sharex=True, squeeze=False)  # fmt: skip
+    t = view.index.to_numpy()
     for ax, name in zip(axes[:, 0], names, strict=True):
         cols = groups[name]
         for col in cols[:max_lines]:
-            ax.plot(t, data[col].to_numpy()[::every], lw=0.9, label=col.split(".", 1)[1])
+            ax.plot(t, view[col].to_numpy(), lw=0.9, label=col.split(".", 1)[1])
         ax.set_ylabel(name)
         ax.grid(alpha=0.3)
         more = f" (+{len(cols) - max_lines} more)" if len(cols) > max_lines else ""
@@ -307,6 +327,6 @@ def plot_recorded(
     fig.subplots_adjust(left=0.1, right=0.98, bottom=0.3 / len(names) + 0.02, top=0.97,
                         hspace=0.12)  # fmt: skip
     path = Path(path)
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path

@@ -209,6 +209,8 @@ class Scenario:
     #: a microgrid file (orchestrator.microgrid.feeder), absolute once loaded from a file
     #: (relative paths are to the scenario file); empty: the IEEE 37-node test microgrid
     microgrid: str = ""
+    #: ``mgcosim run`` also writes results.csv (as ``--csv``); what is computed is the same
+    csv: bool = False
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Scenario:
@@ -261,6 +263,9 @@ class Scenario:
         microgrid = data.get("microgrid", "")
         if not isinstance(microgrid, str):
             raise ScenarioError(f"microgrid = {microgrid!r} must be the path of a microgrid file")
+        csv = data.get("csv", False)
+        if not isinstance(csv, bool):
+            raise ScenarioError(f"csv = {csv!r} must be true or false")
         record = data.get("record", [])
         if not all(isinstance(x, str) and "." in x for x in record):
             raise ScenarioError(f"record = {record!r} must list 'component.variable' names")
@@ -282,6 +287,7 @@ class Scenario:
             engine=engine,
             fmi_version=int(fmi_version),
             microgrid=microgrid,
+            csv=csv,
         )
 
     def with_changes(self, **changes) -> Scenario:

@@ -1,4 +1,8 @@
-"""Figures of runs and studies (PNG, matplotlib Agg): one run, cases side by side, Fig. 12."""
+"""Figures of runs and studies (PNG, matplotlib Agg): one run, cases side by side, Fig. 12.
+
+A run's figure draws a decimated view of it (:func:`decimated`: a min/max envelope with one
+bin per pixel column, computed a chunk at a time from a streamed run's file), so a long run
+loses no peak and is never held in memory whole; the data are untouched."""
 
 from __future__ import annotations
 
@@ -7,7 +11,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-__all__ = ["plot_run", "plot_cases", "plot_fig12"]
+from orchestrator.cosim import results
+
+__all__ = ["decimated", "plot_run", "plot_cases", "plot_fig12"]
 
 
 def _pyplot():
@@ -19,6 +25,12 @@ def _pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+#: the figures' resolution (dots per inch)
+DPI = 110
+#: the width of the figures of runs [in]
+RUN_WIDTH_IN = 9
 
 
 def _cols(data: pd.DataFrame, suffix: str) -> list[str]:
@@ -34,21 +46,53 @@ def _save(fig, ax, title: str, path) -> Path:
         ax[0].set_title(title)
     fig.subplots_adjust(left=0.09, right=0.98, bottom=0.05, top=0.96, hspace=0.12)
     path = Path(path)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=DPI)
     _pyplot().close(fig)
     return path
 
 
+def _run_columns(columns) -> list[str]:
+    """The columns :func:`plot_run` draws."""
+    return [
+        c
+        for c in columns
+        if c == "sup.f_coi" or c.startswith("net.Vmag[") or c.endswith((".P_m", ".P_e", ".P_IG"))
+    ]
+
+
+def decimated(run, columns=None) -> pd.DataFrame:
+    """What a figure of a run draws: the min/max envelope of ``columns`` with one bin per
+    pixel column of the figure (:func:`orchestrator.cosim.results.envelope`), so a long run
+    loses no peak and is never held whole.
+
+    Parameters
+    ----------
+    run : Result or DataFrame
+        A run's result (a streamed one is read from its file a chunk at a time) or a frame.
+    columns : sequence of str, optional
+        Default all.
+    """
+    bins = RUN_WIDTH_IN * DPI
+    if isinstance(run, pd.DataFrame):
+        d = run if columns is None else run[list(columns)]
+        return results.envelope([d], len(d), bins)
+    return run.decimated(columns, bins)
+
+
 def plot_run(
-    data: pd.DataFrame,
+    data,
     path: str | Path,
     title: str = "",
     f0: float = 60.0,
     operations: list[float] | None = None,
 ) -> Path:
-    """Four panels: f (Hz), |V| at every node, SG and IG powers; dashed lines at operations."""
+    """Four panels: f (Hz), |V| at every node, SG and IG powers; dashed lines at operations.
+
+    ``data`` is a run's :class:`~orchestrator.cosim.system.Result` or its frame; the figure
+    draws its :func:`decimated` view."""
+    data = decimated(data, _run_columns(data.columns))
     plt = _pyplot()
-    fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    fig, ax = plt.subplots(4, 1, figsize=(RUN_WIDTH_IN, 10), sharex=True)
     t = data.index.to_numpy()
     if "sup.f_coi" in data:
         ax[0].plot(t, data["sup.f_coi"] * f0, color="k")
@@ -79,21 +123,30 @@ def plot_run(
 def plot_cases(
     runs: dict[str, pd.DataFrame], path: str | Path, title: str = "", f0: float = 60.0
 ) -> Path:
-    """Compare runs (e.g. cases 1-4): f, |V| at one node, total P_m and total P_IG."""
+    """Compare runs (e.g. cases 1-4): f, |V| at one node, total P_m and total P_IG (each
+    run's :func:`decimated` view)."""
     plt = _pyplot()
-    fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    fig, ax = plt.subplots(4, 1, figsize=(RUN_WIDTH_IN, 10), sharex=True)
     for label, d in runs.items():
-        t = d.index.to_numpy()
-        ax[0].plot(t, d["sup.f_coi"] * f0, label=label)
         vm = [c for c in d.columns if c.startswith("net.Vmag[")]
+        pm, pig = _cols(d, ".P_m"), _cols(d, ".P_IG")
+        # the sums are taken before the envelope (an envelope of a sum, not a sum of them)
+        view = pd.DataFrame({"f": d["sup.f_coi"]}, index=d.index)
         if vm:
-            ax[1].plot(t, d[vm[0]].where(d[vm[0]] > 0.05), label=f"{label} ({vm[0]})")
-        pm = _cols(d, ".P_m")
+            view["vm"] = d[vm[0]]
         if pm:
-            ax[2].plot(t, d[pm].sum(axis=1), label=label)
-        pig = _cols(d, ".P_IG")
+            view["pm"] = d[pm].sum(axis=1)
         if pig:
-            ax[3].plot(t, d[pig].sum(axis=1), label=label)
+            view["pig"] = d[pig].sum(axis=1)
+        view = decimated(view)
+        t = view.index.to_numpy()
+        ax[0].plot(t, view["f"] * f0, label=label)
+        if vm:
+            ax[1].plot(t, view["vm"].where(view["vm"] > 0.05), label=f"{label} ({vm[0]})")
+        if pm:
+            ax[2].plot(t, view["pm"], label=label)
+        if pig:
+            ax[3].plot(t, view["pig"], label=label)
     ax[0].set_ylabel("f [Hz]")
     ax[1].set_ylabel("|V| (one node) [pu]")
     ax[2].set_ylabel("sum P_M [pu]")
@@ -152,6 +205,6 @@ def plot_fig12(ratios: pd.DataFrame, e_values, d_values, path: str | Path) -> li
         fig.colorbar(im, ax=a)
         panels.append({"ratio": key, "contour": contour})
     fig.tight_layout()
-    fig.savefig(Path(path), dpi=110)
+    fig.savefig(Path(path), dpi=DPI)
     plt.close(fig)
     return panels

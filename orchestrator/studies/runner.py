@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 from orchestrator.analysis import ffc
+from orchestrator.cosim import results
 from orchestrator.cosim.files import json_ready, markdown_table
 from orchestrator.cosim.master import Result
 from orchestrator.microgrid import metrics, scenario
@@ -15,10 +16,15 @@ from orchestrator.studies import plots, provenance
 __all__ = ["run_to_folder"]
 
 
-def run_to_folder(path_or_scn, out: str | Path, progress: bool = True) -> Result:
-    """Run a scenario and write into ``out``: results.parquet, results.csv, run.png,
+def run_to_folder(
+    path_or_scn, out: str | Path, progress: bool = True, csv: bool | None = None
+) -> Result:
+    """Run a scenario and write into ``out``: results.parquet (as the run goes), run.png,
     metrics.json and metrics.md (and error.json if an FMU failed, with the results up to
-    the failure kept).
+    the failure kept); results.csv when asked for.
+
+    The metrics and the figure are computed from the results file a chunk at a time, so a
+    long run is never held in memory whole.
 
     Parameters
     ----------
@@ -27,12 +33,21 @@ def run_to_folder(path_or_scn, out: str | Path, progress: bool = True) -> Result
         Output folder (created).
     progress : bool
         Progress bar on the terminal.
+    csv : bool, optional
+        Also write results.csv (default: the scenario's ``csv``).
+
+    Returns
+    -------
+    Result
+        Streamed (:class:`~orchestrator.cosim.system.Result`: its ``data`` is read from
+        results.parquet when asked for).
     """
     scn = path_or_scn if isinstance(path_or_scn, scenario.Scenario) else scenario.load(path_or_scn)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     result = ffc.run_with_ffcs(scn, out=out, progress=progress)
-    result.data.to_csv(out / "results.csv")
+    if scn.csv if csv is None else csv:
+        results.write_csv(result.path, out / results.CSV_FILE)
     m = metrics.of_run(scn, result)
     summary = {
         "scenario": scn.name,
@@ -50,6 +65,8 @@ def run_to_folder(path_or_scn, out: str | Path, progress: bool = True) -> Result
         "ok": result.ok,
         "error": result.error.to_dict() if result.error else None,
         "wall_time_s": result.wall_time,
+        # of it, handing the recorded rows to results.parquet
+        "write_time_s": result.write_time,
         "steps": result.steps,
         # FFC deliveries that would arrive after the stop time (not part of the run)
         "dropped_deliveries": result.notes.get("dropped_deliveries", 0),
@@ -71,9 +88,9 @@ def run_to_folder(path_or_scn, out: str | Path, progress: bool = True) -> Result
     if result.error:
         lines += ["", f"**The run failed:** {result.error}"]
     (out / "metrics.md").write_text("\n".join(lines) + "\n")
-    if len(result.data) > 1:
+    if result.rows > 1:
         ops = [op.time for op in scn.operations]
         plots.plot_run(
-            result.data, out / "run.png", title=f"{scn.name}, case {scn.case}", operations=ops
+            result, out / "run.png", title=f"{scn.name}, case {scn.case}", operations=ops
         )
     return result

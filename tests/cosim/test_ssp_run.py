@@ -93,11 +93,13 @@ def test_ssp_run_gives_the_master_on_the_same_system(tp_fmus, tmp_path, isolated
     system = ssp.pack_ssp(folder, tmp_path / "mixed.ssp") if packed else folder
     before = tree(tmp_path, skip=work)
     args = [] if engine is None else ["--engine", engine]
+    # results.csv only when asked for (here with the packed system)
+    args += ["--csv"] * packed
     rc = main(["ssp", "run", str(system), "--out", "out", "--no-progress", *args])
     assert rc == 0
     out = work / "out"
     assert sorted(p.name for p in out.iterdir()) == [
-        "metrics.json", "metrics.md", "results.csv", "results.parquet", "run.png"
+        "metrics.json", "metrics.md", *["results.csv"] * packed, "results.parquet", "run.png"
     ]  # fmt: skip
     assert tree(tmp_path, skip=work) == before and not any(tmp.iterdir())
     got = pd.read_parquet(out / "results.parquet").set_index("time")

@@ -111,6 +111,7 @@ def test_ffc_delivery_follows_the_delay():
         ({"communication": {"delay": -0.1}}, "delay"),
         ({"communication": {"lag": 0.1}}, "lag"),
         ({"ffc": {"load_model": "magic"}}, "load_model"),
+        ({"csv": "yes"}, "csv = 'yes' must be true or false"),
         (
             {"stop_time": 1.0, "operation": [{"time": 2.0, "switch": "TSW4", "action": "close"}]},
             "stop_time",
@@ -140,7 +141,7 @@ def test_cli_run_writes_results_plot_and_metrics(tmp_path, capsys):
         'name = "cli"\ncase = 2\nstop_time = 2.0\nstart_topology = ["TSW1", "SSW3", "SSW2"]\n'
         '[[operation]]\ntime = 1.0\nswitch = "TSW4"\naction = "close"\n'
     )
-    assert cli_main(["run", str(scn), "--out", str(tmp_path / "o"), "--no-progress"]) == 0
+    assert cli_main(["run", str(scn), "--out", str(tmp_path / "o"), "--no-progress", "--csv"]) == 0
     out = capsys.readouterr().out
     assert "df_pk" in out and "+-0.01 Hz" in out
     o = tmp_path / "o"
@@ -150,6 +151,13 @@ def test_cli_run_writes_results_plot_and_metrics(tmp_path, capsys):
     assert m["ok"] and m["settling_band_hz"] == metrics.SETTLING_BAND_HZ
     data = pd.read_parquet(o / "results.parquet")
     assert data["time"].iloc[-1] == pytest.approx(2.0)
+    # the CSV holds the same doubles, read back exactly
+    csv = pd.read_csv(o / "results.csv", float_precision="round_trip")
+    assert list(csv.columns) == list(data.columns)
+    assert np.array_equal(csv.to_numpy(), data.to_numpy())
+    # without --csv (and csv = false in the scenario) no CSV, and none left from before
+    assert cli_main(["run", str(scn), "--out", str(o), "--no-progress"]) == 0
+    assert not (o / "results.csv").exists() and (o / "results.parquet").is_file()
 
 
 def test_cli_reports_a_bad_scenario_in_one_line(tmp_path, capsys):
