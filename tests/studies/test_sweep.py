@@ -148,6 +148,7 @@ case = 3
         ({"runs": [{"e": 0.0}, {"e": 9.0}]}, ScenarioError, "run[1] e=9: ffc.error = 9.0"),
         ({"grid": {"dT_d": [-0.1]}}, ScenarioError, "communication.delay = -0.1 must be >= 0"),
         ({"grid": {"stop_time": [4.0]}}, ScenarioError, "is after stop_time = 4.0"),
+        ({"grid": {"e": [0]}, "results": "all"}, SweepError, "results = 'all' must be one of"),
     ],
 )
 def test_bad_specs_are_refused_before_anything_runs(tmp_path, kwargs, error, message):
@@ -167,6 +168,13 @@ def test_bad_files_and_arguments(tmp_path):
     (tmp_path / "b.toml").write_text(f'scenario = "{SINGLE_EVENT}"\n[gird]\ne = [0]\n')
     with pytest.raises(SweepError, match="unknown key 'gird'"):
         sweep.load_spec(tmp_path / "b.toml")
+    (tmp_path / "c.toml").write_text(f'scenario = "{SINGLE_EVENT}"\nresults = 1\n[grid]\ne = [0]\n')
+    with pytest.raises(SweepError, match="c.toml: sweep: results = 1 must be one of 'metrics'"):
+        sweep.load_spec(tmp_path / "c.toml")
+    (tmp_path / "d.toml").write_text(
+        f'scenario = "{SINGLE_EVENT}"\nresults = "full"\n[grid]\ne = [0]\n'
+    )
+    assert sweep.load_spec(tmp_path / "d.toml").results == "full"
     spec = SweepSpec(short_single_event(), grid={"e": [0.0]})
     with pytest.raises(SweepError, match="workers = 0 must be a positive integer"):
         run_sweep(spec, tmp_path / "out", workers=0, progress=False)
@@ -184,11 +192,12 @@ def test_unreachable_scheduler_is_a_clear_error_within_seconds(tmp_path):
 # ------------------------------------------------------------------ real runs, local pool
 @pytest.fixture(scope="module")
 def local_sweep(tmp_path_factory):
-    """Two real runs and one failing at build time, on 2 local workers."""
+    """Two real runs and one failing at build time, on 2 local workers (keeping every row)."""
     out = tmp_path_factory.mktemp("sweep") / "out"
     spec = SweepSpec(
         short_single_event(),
         runs=[{"dT_d": 0.0}, {"start_topology": ["TSW1", "NOPE"]}, {"dT_d": 0.2, "seed": 2}],
+        results="full",
     )
     t0 = time.time()
     df = run_sweep(spec, out, workers=2, progress=True)
@@ -233,6 +242,44 @@ def test_runs_are_stored_and_a_failing_run_does_not_stop_the_sweep(local_sweep):
     for s in (pd.read_csv(out / "summary.csv"), sweep.read_summary(out)):
         assert list(s["status"]) == ["ok", "failed", "ok"]
         assert list(s.columns[:5]) == ["id", "name", "status", "dT_d", "start_topology"]
+
+
+def test_what_a_run_keeps_is_the_sweep_files_choice(tmp_path):
+    # decimation 1: 13001 rows, more than the envelope's 2 x 1000
+    base = short_single_event().with_changes(decimation=1)
+    runs, kept, sizes = [{"dT_d": 0.0}], {}, {}
+    for keep in ("metrics", "decimated", "full"):
+        out = tmp_path / keep
+        df = run_sweep(SweepSpec(base, runs=runs, results=keep), out, workers=1, progress=False)
+        assert list(df["status"]) == ["ok"]
+        d = out / "runs" / df.loc[0, "id"]
+        kept[keep] = sorted(p.name for p in d.iterdir() if p.name.startswith("results"))
+        sizes[keep] = df.attrs["sweep"]["disk_bytes"]
+        line = sweep.summary_line(df, out)
+        assert f'on disk (results = "{keep}")' in line, line
+        if keep == "full":
+            full = pd.read_parquet(d / "results.parquet").set_index("time")
+        if keep == "decimated":
+            env = pd.read_parquet(d / "results_decimated.parquet").set_index("time")
+        m = json.loads((d / "metrics.json").read_text())["metrics"]
+        if keep == "metrics":
+            first = m
+        assert m == first  # the metrics come from the whole run, whatever is kept
+    assert kept == {
+        "metrics": [],
+        "decimated": ["results_decimated.parquet"],
+        "full": ["results.parquet"],
+    }
+    assert sizes["metrics"] < sizes["decimated"] < sizes["full"]
+    # the envelope: bins of ceil(13001 / 1000) = 14 rows, 929 of them (the last one 9
+    # rows), each its min and max
+    assert len(full) == 13001 and len(env) == 2 * 929 and list(env.columns) == list(full.columns)
+    x, e = full["sup.df"].to_numpy(), env["sup.df"].to_numpy()
+    lo, hi = np.minimum(e[0::2], e[1::2]), np.maximum(e[0::2], e[1::2])
+    assert np.array_equal(lo[:-1], x[: 928 * 14].reshape(928, 14).min(axis=1))
+    assert np.array_equal(hi[:-1], x[: 928 * 14].reshape(928, 14).max(axis=1))
+    assert (lo[-1], hi[-1]) == (x[928 * 14 :].min(), x[928 * 14 :].max())
+    assert np.ptp(x) > 1e-4  # TSW4 closing moves the frequency
 
 
 def test_resume_skips_finished_runs(local_sweep):

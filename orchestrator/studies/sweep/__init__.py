@@ -32,6 +32,7 @@ Sweep file (TOML)
     scenario = "../scenarios/single_event.toml"  # the base; relative to this file
     # (or an inline table: [scenario] name = "x" ... with the scenario format)
     run_timeout = 300     # optional: wall seconds per run (default 60 + 20 x stop_time)
+    results = "metrics"   # optional: what each run keeps, "metrics" | "decimated" | "full"
 
     [set]                 # optional: changes applied to every run (not part of the run id)
     case = 1
@@ -58,7 +59,11 @@ Output
     OUT/summary.csv, OUT/summary.parquet    one row per run: id, name, status, fields,
                                             metrics, wall time, error (rewritten as runs
                                             finish; "pending" for runs not finished yet)
-    OUT/runs/<id>/results.parquet           the recorded signals (partial if the run failed)
+    OUT/runs/<id>/results.parquet           the recorded signals: with results = "full",
+                                            and for a failed run (up to its failure)
+    OUT/runs/<id>/results_decimated.parquet with results = "decimated": the min/max
+                                            envelope of every signal in 1000 bins of rows
+                                            (2 rows a bin: every peak, for figures)
     OUT/runs/<id>/metrics.json              status ("ok" or "failed"), the metrics of
                                             orchestrator.microgrid.metrics.compute, the
                                             run's fields, wall and CPU time, attempt
@@ -67,6 +72,14 @@ Output
     OUT/runs/<id>/error.json                only for a failed run: what failed
     OUT/runs/<id>/attempts.log              one line per start of the run (host, pid,
                                             worker)
+
+What a run keeps of its recorded signals is the sweep file's ``results`` (not part of the
+run ids): ``"metrics"`` (the default: a sweep's footprint does not grow with the length of
+its runs) keeps only ``metrics.json``; ``"decimated"`` the envelope; ``"full"`` every row.
+Each run streams its rows to ``results.parquet`` as it goes; its metrics are computed from
+that file a chunk at a time, then the file is reduced to what ``results`` keeps.  A failed
+run keeps its ``results.parquet`` whatever ``results`` says.  The sweep's last line gives
+its disk footprint (every file under OUT).
 
 ``<id>`` is a short hash of the run's field values (as the scenario reads them, so
 ``e = 0`` and ``ffc__error = 0.0`` are the same run); ``name`` is readable

@@ -17,17 +17,29 @@ import traceback
 from pathlib import Path
 from typing import Any
 
+from orchestrator.cosim import results
 from orchestrator.cosim.files import json_ready
 from orchestrator.microgrid.metrics import METRIC_NAMES
 from orchestrator.microgrid.scenario import Scenario
 
-__all__ = ["FINAL_STATUSES", "METRIC_NAMES", "DEFAULT_RUNNER", "TRANSIENT_ERRORS", "run_one"]
+__all__ = [
+    "FINAL_STATUSES",
+    "METRIC_NAMES",
+    "DEFAULT_RUNNER",
+    "TRANSIENT_ERRORS",
+    "DECIMATED_FILE",
+    "run_one",
+]
 
 #: statuses of a finished run (a run with one of these in metrics.json is not run again)
 FINAL_STATUSES = ("ok", "failed")
 
 #: the default runner: ``run(scn, out=run_dir) -> Result``
 DEFAULT_RUNNER = "orchestrator.analysis.ffc:run_with_ffcs"
+
+#: what a run of a sweep with ``results = "decimated"`` keeps: the min/max envelope of every
+#: recorded column (:func:`orchestrator.cosim.results.envelope`, ``ENVELOPE_BINS`` bins)
+DECIMATED_FILE = "results_decimated.parquet"
 
 #: error types of failures of the environment, not of the run (retried on resume by default)
 TRANSIENT_ERRORS = ("RunTimeout", "WorkerDied")
@@ -70,6 +82,21 @@ def _rss_mb() -> float | None:
         return None
 
 
+def _keep(run_dir: Path, result, keep: str) -> None:
+    """Leave in ``run_dir`` what the sweep keeps of an ok run's rows (``keep``:
+    ``"metrics"``, ``"decimated"`` or ``"full"``; see
+    :data:`orchestrator.studies.sweep.spec.RESULTS`)."""
+    full = run_dir / results.RESULTS_FILE
+    if keep == "decimated":
+        view = result.decimated()
+        tmp = run_dir / f".{DECIMATED_FILE}.{os.getpid()}.tmp"
+        view.reset_index().to_parquet(tmp, index=False)
+        os.replace(tmp, run_dir / DECIMATED_FILE)
+    if keep != "full":
+        with contextlib.suppress(FileNotFoundError):
+            full.unlink()
+
+
 def _resolve(runner: str):
     module, _, func = runner.partition(":")
     return getattr(importlib.import_module(module), func or "run")
@@ -87,7 +114,9 @@ def run_one(task: dict) -> dict:
     task : dict
         ``id``, ``name``, ``fields``, ``scenario`` (a Scenario), ``fingerprint``,
         ``run_dir``, and optionally ``runner`` (``"module:function"``, default
-        ``orchestrator.analysis.ffc:run_with_ffcs``) and ``worker`` (a label for the logs).
+        ``orchestrator.analysis.ffc:run_with_ffcs``), ``results`` (what the run keeps of its
+        rows: ``"metrics"`` (default), ``"decimated"`` or ``"full"``) and ``worker`` (a
+        label for the logs).
 
     Returns
     -------
@@ -101,7 +130,8 @@ def run_one(task: dict) -> dict:
     t0, cpu0 = time.perf_counter(), time.process_time()
     run_dir = Path(task["run_dir"])
     run_dir.mkdir(parents=True, exist_ok=True)
-    for stale in ("results.parquet", "error.json"):  # of an attempt killed half-way
+    # of an attempt killed half-way
+    for stale in (results.RESULTS_FILE, DECIMATED_FILE, "error.json"):
         with contextlib.suppress(FileNotFoundError):
             (run_dir / stale).unlink()
     host, pid = socket.gethostname(), os.getpid()
@@ -118,12 +148,15 @@ def run_one(task: dict) -> dict:
         result = runner(scn, out=run_dir)
         record["steps"] = int(result.steps)
         record["sim_wall_time"] = float(result.wall_time)
+        # from the run's rows a chunk at a time (its results file), before any is dropped
         record["metrics"] = metrics.of_run(scn, result)
         if result.error is not None:
+            # a failed run keeps the rows it recorded up to the failure, to be looked at
             err = result.error
             info = err.to_dict() if hasattr(err, "to_dict") else {}
             record["error"] = {"type": type(err).__name__, "message": str(err), **info}
         else:
+            _keep(run_dir, result, task.get("results") or "metrics")
             record["status"] = "ok"
     except Exception as exc:  # a failing run is recorded, never raised
         record["error"] = {

@@ -30,7 +30,7 @@ from orchestrator.studies.sweep.spec import (
     _check_timeout,
     default_run_timeout,
 )
-from orchestrator.studies.sweep.summary import _events, _summary_frame, _write_summary
+from orchestrator.studies.sweep.summary import _events, _summary_frame, _write_summary, footprint
 
 __all__ = ["DEFAULT_CONNECT_TIMEOUT", "run_sweep"]
 
@@ -115,7 +115,9 @@ def run_sweep(
         The summary: one row per run (id, name, status, fields, metrics, wall time, error).
         ``attrs["sweep"]`` counts what happened in this call: ``ran`` (runs started),
         ``timed_out``, ``lost_ok`` and ``lost_failed`` (runs whose worker died, retried,
-        then ok or failed); :func:`summary_line` puts them into words.
+        then ok or failed), ``results`` (what the runs keep, the spec's) and
+        ``disk_bytes`` (the sweep folder's size at the end, :func:`footprint`);
+        :func:`summary_line` puts them into words.
 
     Raises
     ------
@@ -211,6 +213,7 @@ def run_sweep(
                 "fingerprint": r.fingerprint,
                 "run_dir": str((out / "runs" / r.id).resolve()),
                 "runner": runner,
+                "results": spec.results,
                 "timeout": default_run_timeout(r.scenario) if timeout is None else timeout,
                 "started": _attempts(out / "runs" / r.id),
             }
@@ -227,6 +230,7 @@ def run_sweep(
             summary = _summary_frame(runs, records)
             _write_summary(out, summary)
     summary.attrs["sweep"] = _events(tasks, records)
+    summary.attrs["sweep"].update(results=spec.results, disk_bytes=footprint(out))
     return summary
 
 

@@ -26,6 +26,8 @@ from orchestrator.microgrid.scenario import Scenario, ScenarioError
 from orchestrator.microgrid.scenario import load as load_scenario
 
 __all__ = [
+    "RESULTS",
+    "DEFAULT_RESULTS",
     "SHORTHANDS",
     "TIMEOUT_BASE",
     "TIMEOUT_PER_SIM_SECOND",
@@ -42,6 +44,20 @@ SHORTHANDS = {
     "dT_d": "communication__delay",
     "seed": "communication__seed",
 }
+
+
+#: what a run of a sweep keeps of its recorded rows (the sweep file's ``results``):
+#: ``"metrics"`` nothing but its metrics.json, ``"decimated"`` results_decimated.parquet
+#: (the min/max envelope of every column, for figures), ``"full"`` results.parquet
+RESULTS = ("metrics", "decimated", "full")
+#: the default: a sweep's footprint does not grow with its runs' length
+DEFAULT_RESULTS = "metrics"
+
+
+def _check_results(value: Any, where: str = "results") -> str:
+    if value not in RESULTS:
+        raise SweepError(f"{where} = {value!r} must be one of {', '.join(map(repr, RESULTS))}")
+    return value
 
 
 #: the default per-run timeout: this many wall seconds (set-up) ...
@@ -176,10 +192,10 @@ def _hash(obj: Any, n: int = 10) -> str:
 
 
 def _fingerprint(scn: Scenario) -> str:
-    """Hash of what a scenario computes (its name and description left out)."""
+    """Hash of what a scenario computes (its name, description and csv left out)."""
     plain = _plain(scn)
-    plain.pop("name", None)
-    plain.pop("description", None)
+    for key in ("name", "description", "csv"):
+        plain.pop(key, None)
     return _hash(plain, 16)
 
 
@@ -210,6 +226,9 @@ class SweepSpec:
     run_timeout : float, optional
         Wall seconds a run may take before its process is ended (default
         :func:`default_run_timeout` of each run); not part of the run ids.
+    results : {"metrics", "decimated", "full"}
+        What each run keeps of its recorded rows (:data:`RESULTS`; default
+        :data:`DEFAULT_RESULTS`); not part of the run ids.
     source : Path, optional
         The sweep file it was read from (for messages).
 
@@ -230,6 +249,7 @@ class SweepSpec:
     runs: list[dict[str, Any]] | None = None
     fixed: dict[str, Any] = field(default_factory=dict)
     run_timeout: float | None = None
+    results: str = DEFAULT_RESULTS
     source: Path | None = None
 
     def _where(self) -> str:
@@ -304,6 +324,7 @@ class SweepSpec:
             same.
         """
         _check_timeout(self.run_timeout, f"{self._where()}: run_timeout")
+        _check_results(self.results, f"{self._where()}: results")
         combos = self._combinations()
         base = self.base_scenario()
         base_plain = _plain(base)
@@ -348,11 +369,11 @@ class SweepSpec:
         ----------
         data : dict
             Keys ``scenario`` (path, relative to ``base_dir``, or a scenario table), ``set``,
-            ``run_timeout``, and ``grid`` or ``run``/``runs``.
+            ``run_timeout``, ``results``, and ``grid`` or ``run``/``runs``.
         base_dir : path
             Folder the scenario path is relative to.
         """
-        known = ("scenario", "set", "grid", "run", "runs", "run_timeout")
+        known = ("scenario", "set", "grid", "run", "runs", "run_timeout", "results")
         for key in data:
             if key not in known:
                 raise SweepError(f"sweep: unknown key {key!r} (known: {', '.join(known)})")
@@ -372,12 +393,14 @@ class SweepSpec:
             raise SweepError("sweep: give [[run]] tables or runs = [...], not both")
         runs = data.get("run", data.get("runs"))
         timeout = _check_timeout(data.get("run_timeout"), "sweep: run_timeout")
+        keep = _check_results(data.get("results", DEFAULT_RESULTS), "sweep: results")
         return cls(
             base,
             grid=data.get("grid"),
             runs=runs,
             fixed=dict(data.get("set", {})),
             run_timeout=timeout,
+            results=keep,
         )
 
 

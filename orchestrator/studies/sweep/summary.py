@@ -16,7 +16,7 @@ from orchestrator.cosim.files import json_ready
 from orchestrator.studies.sweep.records import METRIC_NAMES
 from orchestrator.studies.sweep.spec import Run
 
-__all__ = ["read_summary", "summary_line"]
+__all__ = ["read_summary", "summary_line", "footprint"]
 
 
 def _summary_frame(runs: list[Run], records: dict[str, dict]):
@@ -124,8 +124,28 @@ def _events(tasks: list[dict], records: dict[str, dict]) -> dict[str, int]:
     return ev
 
 
+def footprint(out: str | Path) -> int:
+    """The bytes of every file under a sweep folder (its disk footprint)."""
+    total = 0
+    for root, _dirs, files in os.walk(out):
+        for name in files:
+            try:
+                total += os.stat(os.path.join(root, name)).st_size
+            except FileNotFoundError:  # removed meanwhile
+                pass
+    return total
+
+
+def _size(n: int) -> str:
+    for unit, scale in (("GB", 2**30), ("MB", 2**20), ("kB", 2**10)):
+        if n >= scale:
+            return f"{n / scale:.1f} {unit}"
+    return f"{n} B"
+
+
 def summary_line(df, out: str | Path) -> str:
-    """The line a sweep ends with: runs ok and failed, lost workers, timeouts, the file.
+    """The line a sweep ends with: runs ok and failed, lost workers, timeouts, the disk
+    footprint, the file.
 
     Parameters
     ----------
@@ -138,12 +158,14 @@ def summary_line(df, out: str | Path) -> str:
     --------
     >>> import pandas as pd
     >>> df = pd.DataFrame({"status": ["ok", "ok", "failed"]})
-    >>> df.attrs["sweep"] = {"ran": 3, "timed_out": 1, "lost_ok": 1, "lost_failed": 0}
+    >>> df.attrs["sweep"] = {"ran": 3, "timed_out": 1, "lost_ok": 1, "lost_failed": 0,
+    ...                      "results": "metrics", "disk_bytes": 123456}
     >>> for part in summary_line(df, "out").split("; "):
     ...     print(part)
     3 runs: 2 ok, 1 failed
     1 run lost its worker and was retried (1 ok, 0 failed)
-    1 timed out -> out/summary.csv
+    1 timed out
+    120.6 kB on disk (results = "metrics") -> out/summary.csv
     """
     counts = df["status"].value_counts()
     n_ok, n_failed = int(counts.get("ok", 0)), int(counts.get("failed", 0))
@@ -161,4 +183,6 @@ def summary_line(df, out: str | Path) -> str:
         parts.append(f"{ev['timed_out']} timed out")
     if len(df) - n_ok - n_failed:
         parts.append(f"{len(df) - n_ok - n_failed} not run")
+    if ev.get("disk_bytes") is not None:
+        parts.append(f'{_size(ev["disk_bytes"])} on disk (results = "{ev.get("results")}")')
     return "; ".join(parts) + f" -> {Path(out) / 'summary.csv'}"
