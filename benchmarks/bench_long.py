@@ -13,10 +13,13 @@ set-up).  Printed per run, one line each:
     from the command's start to the master's start (imports, operating point, FFC design).
 ``cosim``
     the co-simulation: ``wall_time_s`` of ``metrics.json`` less ``write_time_s`` (the time
-    the run spent handing its rows to the result writer, where ``metrics.json`` has it).
+    the run spent handing its rows to the result writer).
 ``write``
-    ``write_time_s`` (the streamed results, inside the run) plus everything after the run:
-    the process's end less the end of the run (a CSV, the metrics, the figure).
+    ``write_time_s`` (the streamed results, inside the run) plus the CSV when ``--csv``.
+``metrics``, ``figure``
+    the metrics from the results file, a chunk at a time, and ``run.png`` (its min/max
+    envelope read a chunk at a time, then matplotlib, whose import and drawing take seconds
+    whatever the stop time).
 ``wall``
     the process, from its start to its exit; ``target`` is ``1.2 x cosim + setup``.
 ``rss``
@@ -74,7 +77,9 @@ def run_one(stop: float, case: int, out: Path, extra: list[str]) -> dict:
     write_in_run = float(m.get("write_time_s") or 0.0)
     cosim = float(m["wall_time_s"]) - write_in_run
     setup = marks["master start"] - t0
-    after = t1 - marks["master start"] - float(m["wall_time_s"])
+    csv = marks["csv written"] - marks["run end"] if "csv written" in marks else 0.0
+    figure = marks["figure drawn"] - marks["metrics computed"]
+    metrics = marks["metrics computed"] - marks.get("csv written", marks["run end"])
     files = {
         f.name: f.stat().st_size / 2**20
         for f in sorted((out / "run").iterdir())
@@ -84,7 +89,9 @@ def run_one(stop: float, case: int, out: Path, extra: list[str]) -> dict:
         "stop": stop,
         "setup": setup,
         "cosim": cosim,
-        "write": write_in_run + after,
+        "write": write_in_run + csv,
+        "metrics": metrics,
+        "figure": figure,
         "wall": t1 - t0,
         "rss": int(rss.group(1)) / 1024,
         "files": files,
@@ -116,7 +123,8 @@ def main(argv: list[str] | None = None) -> int:
         target = 1.2 * r["cosim"] + r["setup"]
         print(
             f"stop {stop:>7g} s: setup {r['setup']:6.1f} s, cosim {r['cosim']:7.1f} s, "
-            f"write {r['write']:6.1f} s, wall {r['wall']:7.1f} s (target <= {target:.1f} s: "
+            f"write {r['write']:6.1f} s, metrics {r['metrics']:5.1f} s, "
+            f"figure {r['figure']:5.1f} s, wall {r['wall']:7.1f} s (target <= {target:.1f} s: "
             f"{'met' if r['wall'] <= target else 'NOT met'}), rss {r['rss']:7.1f} MB, "
             f"steps {r['steps']}, ok {r['ok']}; {files}",
             flush=True,

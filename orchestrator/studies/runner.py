@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 from orchestrator.analysis import ffc
-from orchestrator.cosim import results
+from orchestrator.cosim import results, timeline
 from orchestrator.cosim.files import json_ready, markdown_table
 from orchestrator.cosim.master import Result
 from orchestrator.microgrid import metrics, scenario
@@ -46,9 +46,12 @@ def run_to_folder(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     result = ffc.run_with_ffcs(scn, out=out, progress=progress)
+    timeline.mark("run end")
     if scn.csv if csv is None else csv:
         results.write_csv(result.path, out / results.CSV_FILE)
+        timeline.mark("csv written")
     m = metrics.of_run(scn, result)
+    timeline.mark("metrics computed")
     summary = {
         "scenario": scn.name,
         # the code and the input that made this folder
@@ -93,4 +96,5 @@ def run_to_folder(
         plots.plot_run(
             result, out / "run.png", title=f"{scn.name}, case {scn.case}", operations=ops
         )
+    timeline.mark("figure drawn")
     return result
