@@ -224,6 +224,33 @@ def test_a_short_run_is_its_own_envelope():
 
 
 # ---------------------------------------------------------------- metrics from the stream
+def whole_frame_metrics(d: pd.DataFrame, f0: float, ops: list[float], band: float) -> dict:
+    """The comparison factors of a whole frame, written out here from their definitions
+    (orchestrator/microgrid/metrics.py's docstring), one numpy expression each."""
+    t = d.index.to_numpy()
+    x = d["sup.df"].to_numpy() * f0
+
+    def rms(y):
+        return math.sqrt(np.trapezoid(y**2, t) / (t[-1] - t[0]))
+
+    settle = []
+    for k, t_op in enumerate(ops):
+        t_end = ops[k + 1] if k + 1 < len(ops) else t[-1]
+        seg = (t >= t_op) & (t <= t_end)
+        ts, outside = t[seg], np.flatnonzero(np.abs(x[seg]) > band)
+        # until the sample after the last one outside the band (the segment's last at most)
+        settle.append(ts[min(outside[-1] + 1, len(ts) - 1)] - t_op if outside.size else 0.0)
+    pm = d[[c for c in d.columns if c.endswith(".P_m")]].sum(axis=1).to_numpy()
+    pig = d[[c for c in d.columns if c.endswith(".P_IG")]].sum(axis=1).to_numpy()
+    return {
+        "df_pk": x.max() - x.min(),
+        "df_rms": rms(x),
+        "dT_set": float(np.mean(settle)),
+        "dPM_rms": rms(pm - pm[0]),
+        "dPIG_rms": rms(pig - pig[0]),
+    }
+
+
 @pytest.mark.parametrize("case", [1, 2])
 def test_the_metrics_from_the_stream_are_those_of_the_whole_frame(tmp_path, case):
     # both operations: TSW4 closes at 5 s, SSW1 opens at 15 s; chunks of 97 rows cut the
@@ -234,9 +261,9 @@ def test_the_metrics_from_the_stream_are_those_of_the_whole_frame(tmp_path, case
     streamed = m.run(scn.stop_time, system.events, out=tmp_path, chunk_rows=97)
     n = round(scn.stop_time / scn.step) // scn.decimation + 1  # 4001 rows
     assert pq.ParquetFile(tmp_path / "results.parquet").num_row_groups == math.ceil(n / 97)
-    whole = m.run(scn.stop_time, system.events, chunk_rows=BIG)
     got = metrics.of_run(scn, streamed)
-    want = metrics.compute(whole.data, f0=60.0, operations=[5.0, 15.0])
+    whole = pd.read_parquet(tmp_path / "results.parquet").set_index("time")
+    want = whole_frame_metrics(whole, 60.0, [5.0, 15.0], metrics.SETTLING_BAND_HZ)
     print(got)
     assert got["df_pk"] == want["df_pk"] and got["dT_set"] == want["dT_set"]
     for k in ("df_rms", "dPM_rms", "dPIG_rms"):  # sums of chunks: rounding only
@@ -244,3 +271,17 @@ def test_the_metrics_from_the_stream_are_those_of_the_whole_frame(tmp_path, case
     # the settling lasts longer than a chunk (0.485 s), so it spans chunk boundaries
     assert want["dT_set"] > 97 * scn.step * scn.decimation
     assert all(math.isfinite(v) and v > 0 for v in want.values())
+
+
+def test_the_settling_ends_at_a_chunk_boundary():
+    # the last sample outside the band is the last row of a chunk: the settling ends at the
+    # next chunk's first row; and when it is the segment's last row, at that row
+    t = np.arange(20) * 0.1
+    x = np.zeros(20)
+    x[[3, 9]] = 1.0  # outside the band (in Hz, f0 = 1)
+    d = pd.DataFrame({"sup.df": x}, index=pd.Index(t, name="time"))
+    for ops, want in (([0.2], 1.0 - 0.2), ([0.2, 0.9], ((0.9 - 0.2) + (1.0 - 0.9)) / 2)):
+        s = metrics.Stream(f0=1.0, operations=ops)
+        s.add(d.iloc[:10]).add(d.iloc[10:])
+        ref = whole_frame_metrics(d, 1.0, ops, metrics.SETTLING_BAND_HZ)
+        assert s.values()["dT_set"] == pytest.approx(ref["dT_set"]) == pytest.approx(want)
