@@ -7,7 +7,8 @@ Usage::
 Each stop time T is one ``mgcosim run scenarios/single_event.toml --case 1 --stop T`` in a
 process of its own, under ``/usr/bin/time -v`` (its ``Maximum resident set size`` is the
 process's peak RSS), with ``MGCOSIM_TIMELINE`` set (the ``master start`` mark ends the
-set-up).  Printed per run, one line each:
+set-up), after one untimed run of 1 s that fills the set-up's cache.  Printed per run, one
+line each:
 
 ``setup``
     from the command's start to the master's start (imports, operating point, FFC design).
@@ -114,6 +115,10 @@ def main(argv: list[str] | None = None) -> int:
         f"CPUs {os.cpu_count()}, load avg {os.getloadavg()[0]:.2f}; output in {out}",
         flush=True,
     )
+    # the set-up's cache (operating point, FFC designs) filled first, so that every run
+    # measured finds it warm: a cold cache costs the first run's set-up time and memory
+    run_one(1.0, args.case, out / "warm-up", [])
+    shutil.rmtree(out / "warm-up", ignore_errors=True)
     rows = []
     for stop in args.stops:
         d = out / f"stop_{stop:g}"
