@@ -20,6 +20,7 @@ import pandas as pd
 import pytest
 
 from orchestrator.cosim.master import Result
+from orchestrator.cosim.system import SimulationError
 from orchestrator.microgrid import scenario as scenario_mod
 from orchestrator.microgrid.scenario import ScenarioError
 from orchestrator.studies import sweep
@@ -36,7 +37,8 @@ def short_single_event() -> scenario_mod.Scenario:
 
 
 def fake_run(scn, out=None, progress=False):
-    """A stand-in for microgrid.run: instant; seed 13 kills its worker, seed 7 fails."""
+    """A stand-in for microgrid.run: instant; seed 13 kills its worker, seed 7 fails, seed 5
+    gives an FMU failure at 0.5 s after recording its rows up to it."""
     seed = scn.communication.seed
     if seed == 13:
         os.kill(os.getpid(), signal.SIGKILL)  # a worker that dies (an FMU that segfaults)
@@ -47,7 +49,11 @@ def fake_run(scn, out=None, progress=False):
     df.index.name = "time"
     if seed == 7:
         raise RuntimeError("seed 7 is unlucky")
-    result = Result(df, None, 100, 0.0)
+    error = None
+    if seed == 5:
+        df = df.loc[df.index < 0.5 * scn.stop_time]
+        error = SimulationError("sg1", "fmi2DoStep", 0.5 * scn.stop_time, 3, "diverged")
+    result = Result(df, error, 100, 0.0)
     if out is not None:
         from orchestrator.cosim.master import write_result
 
@@ -280,6 +286,18 @@ def test_what_a_run_keeps_is_the_sweep_files_choice(tmp_path):
     assert np.array_equal(hi[:-1], x[: 928 * 14].reshape(928, 14).max(axis=1))
     assert (lo[-1], hi[-1]) == (x[928 * 14 :].min(), x[928 * 14 :].max())
     assert np.ptp(x) > 1e-4  # TSW4 closing moves the frequency
+
+
+def test_a_failed_run_keeps_its_rows_whatever_the_sweep_keeps(tmp_path):
+    spec = SweepSpec(short_single_event(), grid={"seed": [1, 5]})  # results = "metrics"
+    assert spec.results == "metrics"
+    df = run_sweep(spec, tmp_path / "out", workers=1, progress=False, runner="test_sweep:fake_run")
+    ids = dict(zip(df["name"], df["id"], strict=True))
+    assert dict(zip(df["name"], df["status"], strict=True)) == {"seed=1": "ok", "seed=5": "failed"}
+    run = tmp_path / "out" / "runs"
+    assert not (run / ids["seed=1"] / "results.parquet").exists()
+    kept = pd.read_parquet(run / ids["seed=5"] / "results.parquet")
+    assert len(kept) == 50 and kept["time"].iloc[-1] < 3.25  # the rows up to the failure
 
 
 def test_resume_skips_finished_runs(local_sweep):
