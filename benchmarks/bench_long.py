@@ -7,7 +7,7 @@ Usage::
 Each stop time T is one ``mgcosim run scenarios/single_event.toml --case 1 --stop T`` in a
 process of its own, under ``/usr/bin/time -v`` (its ``Maximum resident set size`` is the
 process's peak RSS), with ``MGCOSIM_TIMELINE`` set (the ``master start`` mark ends the
-set-up), after one untimed run of 1 s that fills the set-up's cache.  Printed per run, one
+set-up), after one untimed run of 20 s that fills the set-up's cache.  Printed per run, one
 line each:
 
 ``setup``
@@ -116,8 +116,9 @@ def main(argv: list[str] | None = None) -> int:
         flush=True,
     )
     # the set-up's cache (operating point, FFC designs) filled first, so that every run
-    # measured finds it warm: a cold cache costs the first run's set-up time and memory
-    run_one(1.0, args.case, out / "warm-up", [])
+    # measured finds it warm: a cold cache costs the first run's set-up time and memory.
+    # 20 s: past both operations (a shorter run leaves them and their FFC designs out)
+    run_one(20.0, args.case, out / "warm-up", [])
     shutil.rmtree(out / "warm-up", ignore_errors=True)
     rows = []
     for stop in args.stops:
