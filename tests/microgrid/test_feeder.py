@@ -3,7 +3,8 @@
 References: pandapower's own network data (per-unit conversion of lines and loads checked
 against pandapower's results of the same net), pandapower power flows of every topology of
 each shipped example against the Network FMU built for that feeder (max |dV| <= 1e-6 pu),
-and one-line errors naming the element for what the FMUs cannot represent.
+and one-line errors naming the element for what the FMUs cannot represent
+(``FILE: ELEMENT: PROBLEM (WHAT TO DO)``).
 """
 
 from __future__ import annotations
@@ -95,41 +96,57 @@ def _with(doc: dict, **changes) -> dict:
 
 
 BAD = [
-    ("unknown bus", lambda d: d["dg"][0].update(bus="Bus 99"), "dg[0].bus: unknown bus 'Bus 99'"),
+    (
+        "unknown bus",
+        lambda d: d["dg"][0].update(bus="Bus 99"),
+        "1st [[dg]] (SG1) bus: 'Bus 99' is not a bus of the feeder",
+    ),
     (
         "unknown switch",
         lambda d: d["switch"][0].update(name="S9"),
-        "switch[0].name: 0 pandapower switches",
+        "1st [[switch]] (S9) name: 0 pandapower switches",
     ),
     (
         "unknown line",
         lambda d: d["fault"][0].update(line="Line 7-1"),
-        "fault[0].line: unknown line",
+        "1st [[fault]] line: 'Line 7-1' is not a line of the feeder",
     ),
     (
         "overlapping areas",
         lambda d: d["area"][1]["buses"].append("Bus 3"),
-        "area[1].buses: bus 'Bus 3' is already in area F1",
+        "2nd [[area]] (F1S) buses: bus 3 'Bus 3' is already in area F1",
     ),
     (
         "DG on an isolated bus",
         lambda d: (
             d["fault"].extend([{"line": "Line 13-14"}, {"line": "Line 14-8"}]) or d["switch"].pop(0)
         ),
-        "dg IG2: bus 14 (Bus 14) is isolated",
+        "4th [[dg]] (IG2) bus: bus 14 'Bus 14' is isolated",
     ),
     (
         "bus with no path to a DG",
         lambda d: (
             d["fault"].append({"line": "Line 9-10"}) or d["fault"].append({"line": "Line 10-11"})
         ),
-        "bus 10 (Bus 10) has no path to a DG",
+        "bus 10 'Bus 10': has no path to a DG",
     ),
-    ("kind", lambda d: d["dg"][0].update(kind="PV"), "dg[0].kind: 'PV' must be SG or IG"),
-    ("rating", lambda d: d["dg"][0].update(s_rated_mva=-1.0), "dg[0].s_rated_mva: -1.0"),
-    ("field", lambda d: d["dg"][0].update(rating=2.0), "dg[0]: unknown field 'rating'"),
-    ("no DG", lambda d: d.update(dg=[]), "no [[dg]]"),
-    ("switch kind", lambda d: d["switch"][0].update(kind="fuse"), "switch[0].kind: 'fuse'"),
+    (
+        "kind",
+        lambda d: d["dg"][0].update(kind="PV"),
+        "1st [[dg]] (SG1) kind: 'PV' is not a DG kind",
+    ),
+    (
+        "rating",
+        lambda d: d["dg"][0].update(s_rated_mva=-1.0),
+        "1st [[dg]] (SG1) s_rated_mva: -1.0 is not a positive number",
+    ),
+    ("field", lambda d: d["dg"][0].update(rating=2.0), "1st [[dg]] (SG1): unknown field 'rating'"),
+    ("no DG", lambda d: d.update(dg=[]), "[[dg]]: no DG"),
+    (
+        "switch kind",
+        lambda d: d["switch"][0].update(kind="fuse"),
+        "1st [[switch]] (S1) kind: 'fuse' is not a switch kind",
+    ),
 ]
 
 
@@ -169,13 +186,19 @@ def _sgen_q(net):
     net.sgen["q_mvar"] = 0.01
 
 
+def _bus_bus_switch(net):
+    import pandapower as pp
+
+    pp.create_switch(net, 3, 4, et="b")
+
+
 UNSUPPORTED = [
-    ("transformer", _trafo_inside, "trafo 0 (Trafo 0-1)"),
+    ("transformer", _trafo_inside, "trafo 0 'Trafo 0-1': the Network FMU cannot represent"),
     ("unbalanced load", _asymmetric_load, "asymmetric_load 0"),
     ("shunt", _shunt, "shunt 0"),
     ("voltage-controlled gen", _gen, "declare a DG at its bus"),
-    ("sgen with Q", _sgen_q, "sgen 0 (PV 3): reactive"),
-    ("undeclared open switch", lambda net: None, "switch 2 (S3) on line 13 is open"),
+    ("sgen with Q", _sgen_q, "sgen 0 'PV 3' at bus 3 'Bus 3': reactive"),
+    ("bus-bus switch", _bus_bus_switch, "switch 8: a bus-bus switch at bus 3 'Bus 3'"),
 ]
 
 
@@ -184,8 +207,6 @@ def test_unsupported_elements_are_errors_not_approximations(cigre_net, what, cha
     net = copy.deepcopy(cigre_net)
     change(net)
     doc = _doc("cigre_mv")
-    if what == "undeclared open switch":  # S3 is on line 13 too: declare S1, S2 only
-        doc["switch"] = [s for s in doc["switch"] if s["name"] != "S3"]
     with pytest.raises(feeder.FeederError, match=".") as exc:
         feeder.from_pandapower(net, doc, "cigre_mv.toml")
     assert message in str(exc.value), str(exc.value)
@@ -354,19 +375,22 @@ def test_the_ffc_cuts_the_frequency_deviation(name):
 @pytest.mark.parametrize(
     "edit, message",
     [
-        (lambda t: t.replace('bus = "Bus 14"', 'bus = "Bus 99"'), "unknown bus 'Bus 99'"),
+        (
+            lambda t: t.replace('bus = "Bus 14"', 'bus = "Bus 99"'),
+            "'Bus 99' is not a bus of the feeder",
+        ),
         (lambda t: t.replace('name = "S3"', 'name = "S9"'), "0 pandapower switches are named 'S9'"),
         (
             lambda t: t.replace(
                 'buses = ["Bus 4", "Bus 5", "Bus 6"]', 'buses = ["Bus 4", "Bus 3"]'
             ),
-            "bus 'Bus 3' is already in area F1",
+            "bus 3 'Bus 3' is already in area F1",
         ),
         (
             lambda t: t.replace('bus = "Bus 14"', 'bus = "Bus 5"').replace(
                 'line = "Line 3-4"', 'line = "Line 4-5"\n[[fault]]\nline = "Line 5-6"'
             ),
-            "dg IG2: bus 5 (Bus 5) is isolated",
+            "4th [[dg]] (IG2) bus: bus 5 'Bus 5' is isolated",
         ),
     ],
     ids=["unknown bus", "unknown switch", "overlapping areas", "isolated DG"],

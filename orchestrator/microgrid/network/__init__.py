@@ -57,6 +57,7 @@ from orchestrator.microgrid.network.powerflow import (
     admittance_matrix_sparse,
     conducting_branches,
     default_norton_admittances,
+    dg_loading,
     energized_nodes,
     island_labels,
     load_current,
@@ -122,4 +123,5 @@ __all__ = [
     "solve_pandapower",
     "norton_currents",
     "shared_power_flow",
+    "dg_loading",
 ]

@@ -122,11 +122,25 @@ class NetworkModel:
     dgs: list[DG]
     areas: list[LoadArea]
     pv: list[PVSite] = field(default_factory=list)
+    #: the feeder's own bus of every node, in ``nodes`` order: (its index in the source,
+    #: e.g. pandapower's ``net.bus`` index, as text; its name); empty when the node ids are
+    #: the feeder's names (the test microgrid's IEEE node numbers)
+    buses: tuple[tuple[str, str], ...] = ()
+    #: what turning the source into this model changed (the upstream grid left out at
+    #: islanding, elements a DG replaces, the feeder's normally-open points made ties)
+    notes: tuple[str, ...] = ()
 
     @property
     def z_base(self) -> float:
         """Impedance base in ohm."""
         return self.v_base_kv**2 / self.s_base_mva
+
+    def bus_of(self, k: int) -> tuple[str, str]:
+        """The feeder's own bus of node ``k`` (0-based position in ``nodes``): its index in
+        the source and its name (both the node id when the model has no ``buses``)."""
+        if self.buses:
+            return self.buses[k]
+        return self.nodes[k].id, self.nodes[k].id
 
     def node_index(self) -> dict[str, int]:
         """Map node id -> position (the FMU's ``Vmag`` index minus 1)."""

@@ -24,6 +24,7 @@ __all__ = [
     "default_norton_admittances",
     "norton_currents",
     "shared_power_flow",
+    "dg_loading",
 ]
 
 
@@ -332,3 +333,17 @@ def shared_power_flow(
         p_loss=float(loss),
         p_pv=float(p_inj.sum()),
     )
+
+
+def dg_loading(model: NetworkModel, pf: PowerFlowResult) -> np.ndarray:
+    """Each DG's apparent power in a power flow as a fraction of its rating (1 = full).
+
+    Examples
+    --------
+    >>> from orchestrator.microgrid import network
+    >>> mg = network.build_test_microgrid()
+    >>> float(dg_loading(mg, network.shared_power_flow(mg)).max()) < 1
+    True
+    """
+    rating = np.array([d.s_rated_mva for d in model.dgs]) / model.s_base_mva
+    return np.abs(pf.p_dg + 1j * pf.q_dg) / rating
