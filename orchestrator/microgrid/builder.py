@@ -39,6 +39,7 @@ from orchestrator.cosim.master import (
     Result,
     RotatingInput,
     Signal,
+    write_result,
 )
 from orchestrator.microgrid import network
 from orchestrator.microgrid.scenario import Scenario, ScenarioError
@@ -53,13 +54,22 @@ __all__ = [
     "microgrid_of",
     "unit_fmu",
     "supervisor_parameters",
+    "filter_parameters",
+    "topology_sequence",
+    "F_COI_HZ",
 ]
 
-#: Settings of the test microgrid that are not Table II defaults of the FMUs.  The IGs run
-#: with constant reactive power (PQ mode) and the SGs' AVRs hold the voltages: with integral
-#: voltage control in the IGs as well, closing TSW1 (a 0.04 pu tie between IG1 at 742 and
-#: IG2 at 736, whose set points differ by 0.008 pu) makes a power flow holding both voltages
-#: circulate 0.42 and 0.49 pu of reactive power (4 to 5 times the IG ratings).
+#: the results' column of the COI frequency in Hz (``sup.f_coi`` times the network's f0),
+#: added by :func:`build_and_run` beside the recorded per-unit ``sup.f_coi``
+F_COI_HZ = "sup.f_coi_Hz"
+
+#: Settings of every microgrid that are not Table II defaults of the FMUs.  The IGs run
+#: with constant reactive power (PQ mode) and the SGs' AVRs control the voltages: with
+#: integral voltage control in the IGs as well, closing TSW1 of the test microgrid (a 0.04 pu
+#: tie between IG1 at 742 and IG2 at 736, whose set points differ by 0.008 pu) makes a power
+#: flow holding both voltages circulate 0.42 and 0.49 pu of reactive power (4 to 5 times the
+#: IG ratings).  A microgrid file's ``mode = "PV"`` gives an IG its voltage control back
+#: (``DG.parameters``, which come after these).
 MICROGRID_PARAMETERS = {"InverterGenerator": {"K_pV": 0.0, "K_iV": 0.0}}
 
 #: Table IV: parameters that differ from Table II, per case and FMU kind
@@ -100,9 +110,11 @@ def operating_point(
     rating's share of the total active and of the total reactive output, each DG's |V|
     being what makes it so (one Newton solve,
     :func:`orchestrator.microgrid.network.shared_power_flow`; pandapower is its independent
-    check in the tests).  The DGs' AVRs then hold these voltages, as the paper's local
-    voltage control does.  The DG outputs are those the solved voltages imply, so the units
-    start in exact equilibrium.
+    check in the tests).  Each unit starts at these values: an SG's AVR takes the |V| as its
+    reference, an IG its P and Q (and, in mode PV, its |V|).  After a switching the SGs'
+    proportional AVRs keep their |V| close to it and IGs in mode PQ keep their Q, so the
+    voltages move (``docs/feeders.md``).  The DG outputs are those the solved voltages
+    imply, so the units start in exact equilibrium.
 
     The result is cached by content (:mod:`orchestrator.cosim.cache`): the network data, the
     switch states, ``v_ref``, ``tol`` and the code of this module and of ``network``; runs
@@ -138,14 +150,14 @@ def _code_version() -> dict:
 
 def _operating_point(model, states, v_ref, tol) -> network.PowerFlowResult:
     pf = network.shared_power_flow(model, states, v_ref=v_ref, tol=tol)
-    rating = np.array([d.s_rated_mva for d in model.dgs]) / model.s_base_mva
-    s = np.abs(pf.p_dg + 1j * pf.q_dg)
-    over = np.flatnonzero(s > rating)
+    loading = network.dg_loading(model, pf)
+    over = np.flatnonzero(loading > 1)
     if over.size:
         k = int(over[0])
+        rating = model.dgs[k].s_rated_mva / model.s_base_mva
         raise RuntimeError(
             f"no operating point within the DG ratings: {model.dgs[k].name} would supply "
-            f"|S| = {s[k]:.4g} pu, its rating is {rating[k]:.4g} pu (on S_base = "
+            f"|S| = {loading[k] * rating:.4g} pu, its rating is {rating:.4g} pu (on S_base = "
             f"{model.s_base_mva:g} MVA)"
         )
     return pf
@@ -302,6 +314,37 @@ def start_topology(model: network.NetworkModel, ops: tuple[str, ...]) -> tuple[b
     return tuple(state)
 
 
+def topology_sequence(
+    model: network.NetworkModel, start: tuple[bool, ...], operations
+) -> list[tuple[str, float, tuple[bool, ...]]]:
+    """The topologies of a scenario: (label, time it begins, switch states) of the start and
+    of the state after each operation.
+
+    Raises
+    ------
+    ScenarioError
+        If an operation names no switch of the model or does not change the topology.
+    """
+    names = [s.name for s in model.switches]
+    state = list(start)
+    out = [("start", 0.0, tuple(state))]
+    for k, op in enumerate(operations):
+        if op.switch not in names:
+            raise ScenarioError(
+                f"operation[{k}].switch = {op.switch!r} is not a switch ({', '.join(names)})"
+            )
+        j = names.index(op.switch)
+        want = op.action == "close"
+        if state[j] == want:
+            raise ScenarioError(
+                f"operation[{k}]: {op.switch} is already {'closed' if want else 'open'} at "
+                f"t = {op.time}: the operation does not change the topology"
+            )
+        state[j] = want
+        out.append((f"{op.action} {op.switch}", float(op.time), tuple(state)))
+    return out
+
+
 def _norton(kind: str, dg: network.DG, s_base: float) -> tuple[float, float]:
     """G_N, B_N (pu on ``s_base``) of a DG, read from its FMU after initialization with the
     unit's rating, the system base and its parameter overrides (cached by the FMU file's
@@ -351,6 +394,27 @@ def _norton_from_plain(d) -> tuple[float, float]:
 _NORTON_CACHE = ContentCache("norton-admittance", encode=list, decode=_norton_from_plain)
 
 
+def filter_parameters(model: network.NetworkModel, dg: network.DG) -> dict[str, float]:
+    """An IG's filter ``R_f``, ``L_f`` (ohm, henry referred to the network's voltage) that
+    keep Table II's per-unit impedance on the unit's own rating at the network's frequency.
+
+    Table II's values (the InverterGenerator FMU's start values: 1.22 ohm and 0.05 H for
+    0.31 MVA at 4.8 kV and 60 Hz, i.e. R_f = 0.01641 pu, X_f = 0.2536 pu) scaled by the
+    impedance base ``V_base^2 / S_rated`` of the unit and, for L_f, by the frequency; the
+    test microgrid's IGs get Table II's values exactly.  A DG's own ``R_f``, ``L_f``
+    (``DG.parameters``) override these.  An SG's machine parameters are per unit on its
+    rating already: nothing to refer.
+    """
+    if dg.kind == "synchronous":
+        return {}
+    table = fmus.start_values("InverterGenerator", "parameter")
+    scale = (model.v_base_kv**2 / dg.s_rated_mva) / (table["V_base"] ** 2 / table["S_rated"])
+    return {
+        "R_f": table["R_f"] * scale,
+        "L_f": table["L_f"] * (scale * table["f0"] / model.f_hz),
+    }
+
+
 def dg_units(model: network.NetworkModel, pf: network.PowerFlowResult, case: int = 2):
     """(component name, FMU kind, start values) of every DG at a power-flow operating point.
 
@@ -359,7 +423,13 @@ def dg_units(model: network.NetworkModel, pf: network.PowerFlowResult, case: int
     terminal voltage inputs) at the network's frequency ``f0`` (and, for an IG, its voltage
     base ``V_base``, to which its filter R_f, L_f are referred), with the unit's own
     parameter overrides (``DG.parameters``, from a microgrid file) and then the case's
-    parameters (Table IV).
+    parameters (Table IV).  An IG's filter keeps Table II's per-unit impedance on its
+    rating (:func:`filter_parameters`) unless the unit's overrides give it.
+
+    Raises
+    ------
+    ScenarioError
+        If a DG is de-energized in the power flow's topology.
     """
     idx = model.node_index()
     out = []
@@ -373,7 +443,13 @@ def dg_units(model: network.NetworkModel, pf: network.PowerFlowResult, case: int
             name = f"ig{n_ig}"
         v = pf.v[idx[dg.node]]
         if v == 0:
-            raise ScenarioError(f"{dg.name} at node {dg.node} is de-energized in the topology")
+            bus, label = model.bus_of(idx[dg.node])
+            raise ScenarioError(
+                f"{model.name}: {dg.name} at bus {bus}"
+                + (f" {label!r}" if label and label != bus else "")
+                + f": de-energized in the start topology, not in {model.dgs[0].name}'s island "
+                "(start from a topology that connects it: start_topology)"
+            )
         start = {
             "S_rated": dg.s_rated_mva,
             "S_base": model.s_base_mva,
@@ -385,6 +461,7 @@ def dg_units(model: network.NetworkModel, pf: network.PowerFlowResult, case: int
             "V_im": float(v.imag),
             "f0": model.f_hz,
             **({"V_base": model.v_base_kv} if kind == "InverterGenerator" else {}),
+            **filter_parameters(model, dg),
             **MICROGRID_PARAMETERS.get(kind, {}),
             **dict(dg.parameters),
             **CASE_PARAMETERS[case].get(kind, {}),
@@ -478,22 +555,11 @@ def build(scn: Scenario, ffc_sets=None) -> System:
 
     # switch operations: exact-time Boolean events on the Network
     names = [s.name for s in model.switches]
-    events: list[Event] = []
-    state = list(states)
-    for k, op in enumerate(scn.operations):
-        if op.switch not in names:
-            raise ScenarioError(
-                f"operation[{k}].switch = {op.switch!r} is not a switch ({', '.join(names)})"
-            )
-        j = names.index(op.switch)
-        want = op.action == "close"
-        if state[j] == want:
-            raise ScenarioError(
-                f"operation[{k}]: {op.switch} is already {'closed' if want else 'open'} at "
-                f"t = {op.time}: the operation does not change the topology"
-            )
-        state[j] = want
-        events.append(Event(op.time, "net", _indexed("sw", j + 1), want))
+    topology_sequence(model, states, scn.operations)  # (checks every operation)
+    events = [
+        Event(op.time, "net", _indexed("sw", names.index(op.switch) + 1), op.action == "close")
+        for op in scn.operations
+    ]
 
     signals = _disturbance_signals(scn, model)
     system = System(comps, conns, events, signals, [], model, pf, states, sg, ig)
@@ -621,10 +687,19 @@ def build_and_run(
     scn: Scenario, out: Path | None = None, progress: bool = False, ffc_sets=None
 ) -> Result:
     """Build one scenario (:func:`build`) and run it with its master (:func:`make_master`);
-    ``out`` receives results.parquet (and error.json)."""
+    ``out`` receives results.parquet (and error.json).
+
+    The results carry, beside the recorded variables, the COI frequency in Hz
+    (:data:`F_COI_HZ`, when ``sup.f_coi`` is recorded).
+    """
     system = build(scn, ffc_sets)
     timeline.mark("master start")
-    return make_master(system, scn, progress).run(scn.stop_time, system.events, out=out)
+    result = make_master(system, scn, progress).run(scn.stop_time, system.events)
+    if "sup.f_coi" in result.data:
+        result.data[F_COI_HZ] = result.data["sup.f_coi"] * system.model.f_hz
+    if out is not None:
+        write_result(result, out)
+    return result
 
 
 #: the former name of :func:`build_and_run` (the benchmarks call it)
