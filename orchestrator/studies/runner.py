@@ -10,7 +10,8 @@ from orchestrator.analysis import ffc
 from orchestrator.cosim import results, timeline
 from orchestrator.cosim.files import json_ready, markdown_table
 from orchestrator.cosim.master import Result
-from orchestrator.microgrid import metrics, scenario
+from orchestrator.microgrid import builder, metrics, scenario
+from orchestrator.microgrid import results as network_tables
 from orchestrator.studies import plots, provenance
 
 __all__ = ["run_to_folder"]
@@ -21,7 +22,8 @@ def run_to_folder(
 ) -> Result:
     """Run a scenario and write into ``out``: results.parquet (as the run goes), run.png,
     metrics.json and metrics.md (and error.json if an FMU failed, with the results up to
-    the failure kept); results.csv when asked for.
+    the failure kept); results.csv when asked for; the network's tables (nodes.csv,
+    operating_points.csv: :func:`orchestrator.microgrid.results.write_tables`).
 
     The metrics and the figure are computed from the results file a chunk at a time, so a
     long run is never held in memory whole.
@@ -50,6 +52,7 @@ def run_to_folder(
     if scn.csv if csv is None else csv:
         results.write_csv(result.path, out / results.CSV_FILE)
         timeline.mark("csv written")
+    network_tables.write_tables(scn, result, out)
     m = metrics.of_run(scn, result)
     timeline.mark("metrics computed")
     summary = {
@@ -94,7 +97,11 @@ def run_to_folder(
     if result.rows > 1:
         ops = [op.time for op in scn.operations]
         plots.plot_run(
-            result, out / "run.png", title=f"{scn.name}, case {scn.case}", operations=ops
+            result,
+            out / "run.png",
+            title=f"{scn.name}, case {scn.case}",
+            f0=builder.microgrid_of(scn).f_hz,
+            operations=ops,
         )
     timeline.mark("figure drawn")
     return result
