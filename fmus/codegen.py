@@ -184,6 +184,9 @@ class Model:
     stop: float
     guid: str
     variables: list[Var] = field(default_factory=list)
+    #: arrays with a size of 0 (no variables): (C base name, type, value reference and
+    #: storage index they would start at) for the C macros the model code refers to
+    empty: list[tuple[str, str, int, int]] = field(default_factory=list)
     token: str = GUID_PLACEHOLDER  # FMI 3.0 instantiationToken
     log_categories: list[tuple[str, str]] = field(default_factory=list)
     needs_resources: bool = False
@@ -228,9 +231,14 @@ def load(path: Path, dim_overrides: dict[str, int] | None = None) -> Model:
         if k not in dims:
             raise _err(path, "--dim", f"unknown dimension {k!r} (known: {sorted(dims)})")
         dims[k] = int(v)
+    # a size may be 0 where [dims_min] says so (its arrays then have no variables)
+    lowest = {k: int(v) for k, v in data.get("dims_min", {}).items()}
+    for k, v in lowest.items():
+        if k not in dims or v not in (0, 1):
+            raise _err(path, f"[dims_min] {k}", "must name a size of [dims] and be 0 or 1")
     for k, v in dims.items():
-        if v < 1:
-            raise _err(path, f"[dims] {k}", f"must be >= 1, got {v}")
+        if v < lowest.get(k, 1):
+            raise _err(path, f"[dims] {k}", f"must be >= {lowest.get(k, 1)}, got {v}")
 
     # the GUID is set by render_all from the generated files
     guid = GUID_PLACEHOLDER
@@ -272,7 +280,9 @@ def load(path: Path, dim_overrides: dict[str, int] | None = None) -> Model:
             ),
         }
     )
-    states: list[Var] = []
+    # the states in order; a state array of size 0 as its base name (its derivatives' place)
+    states: list[Var | str] = []
+    empty_at: list[tuple[str, str, int]] = []  # (base, type, position in model.variables)
     for n, spec in enumerate(specs, start=1):
         where = f"var #{n} ({spec.get('name', '?')})"
         vname = spec.get("name", "")
@@ -336,6 +346,10 @@ def load(path: Path, dim_overrides: dict[str, int] | None = None) -> Model:
             starts = (list(starts) + [pad] * count)[:count]
         if len(starts) != count:
             raise _err(path, where, f"{len(starts)} start values for {count} elements")
+        if count == 0:
+            empty_at.append((vname, vtype, len(model.variables)))
+            if is_state:
+                states.append(vname)
         for k in range(count):
             # row-major: element k of shape (a, b) is [k // b + 1, k % b + 1]
             idx, rest = [], k
@@ -369,6 +383,9 @@ def load(path: Path, dim_overrides: dict[str, int] | None = None) -> Model:
 
     # one derivative variable per state, in state order
     for s in states:
+        if isinstance(s, str):  # a state array of size 0: no derivatives either
+            empty_at.append((f"der_{s}", "Real", len(model.variables)))
+            continue
         unit = f"{s.unit}/s" if s.unit and s.unit != "1" else "1/s"
         model.variables.append(
             Var(
@@ -389,7 +406,13 @@ def load(path: Path, dim_overrides: dict[str, int] | None = None) -> Model:
 
     seen: set[str] = set()
     counters = {t: 0 for t in TYPES}
-    for vr, v in enumerate(model.variables):
+    for vr in range(len(model.variables) + 1):
+        for base, vtype, at in empty_at:
+            if at == vr:
+                model.empty.append((base, vtype, vr, counters[vtype]))
+        if vr == len(model.variables):
+            break
+        v = model.variables[vr]
         if v.name in seen:
             raise _err(path, v.name, "duplicate variable name")
         seen.add(v.name)
@@ -397,9 +420,10 @@ def load(path: Path, dim_overrides: dict[str, int] | None = None) -> Model:
         v.index = counters[v.type]
         counters[v.type] += 1
     # dependencies name inputs (or the word "states"); check them now
+    empty_bases = {e[0] for e in model.empty}
     for v in model.variables:
         for dep in v.depends or []:
-            if dep == "states":
+            if dep == "states" or dep in empty_bases:
                 continue
             targets = [w for w in model.variables if w.base == dep or w.name == dep]
             if not targets or any(t.causality != "input" for t in targets):
@@ -580,6 +604,8 @@ def render_header(model: Model) -> str:
         "/* structural sizes */",
     ]
     lines += [f"#define DIM_{k} {v}" for k, v in model.dims.items()]
+    lines.append("/* C array lengths of the sizes: at least 1 (C has no empty arrays) */")
+    lines += [f"#define ALEN_{k} {max(v, 1)}" for k, v in model.dims.items()]
     lines.append("")
     lines.append("/* storage index of each variable (first element for arrays) */")
     done: set[str] = set()
@@ -589,6 +615,9 @@ def render_header(model: Model) -> str:
         done.add(v.base)
         prefix = {"Real": "IR", "Integer": "II", "Boolean": "IB"}[v.type]
         lines.append(f"#define {prefix}_{v.base} {v.index}")
+    for base, vtype, _vr, index in model.empty:
+        prefix = {"Real": "IR", "Integer": "II", "Boolean": "IB"}[vtype]
+        lines.append(f"#define {prefix}_{base} {index} /* a size of 0: no elements */")
     lines.append("")
     lines.append("/* value reference of each variable (first element for arrays) */")
     done.clear()
@@ -597,6 +626,8 @@ def render_header(model: Model) -> str:
             continue
         done.add(v.base)
         lines.append(f"#define VR_{v.base} {v.vr}")
+    for base, _vtype, vr, _index in model.empty:
+        lines.append(f"#define VR_{base} {vr} /* a size of 0: no elements */")
     lines.append("")
     lines.append("static const VarInfo MODEL_VARIABLES[N_VARIABLES] = {")
     for v in model.variables:

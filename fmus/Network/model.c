@@ -87,7 +87,7 @@ typedef struct {
      * the topology of sw_topo, the load coefficients of load_key, and the mismatch f_last at
      * x_last for the currents i_last (so that the next solve from x_last starts from
      * f_last - dI instead of evaluating it again) */
-    int topo_valid, n_live, sw_topo[DIM_N_SW];
+    int topo_valid, n_live, sw_topo[ALEN_N_SW];
     int loads_valid;
     double load_key[2 + DIM_N_PV];
     int f_valid;

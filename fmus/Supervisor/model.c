@@ -83,7 +83,7 @@ typedef struct {
 /* comp->res: the two most recent discretizations of every filter and of the SFC, and the
  * inputs at the start of the step being taken */
 typedef struct {
-    Disc fs[DIM_NOP][DIM_G][2], fh[DIM_NOP][DIM_I][2], sfc[2];
+    Disc fs[DIM_NOP][DIM_G][2], fh[DIM_NOP][ALEN_I][2], sfc[2];
     double df0, nr0[DIM_NOP];
 } Stepper;
 
@@ -249,7 +249,7 @@ void model_free(ModelInstance *comp) {
 Status model_validate(ModelInstance *comp) {
     const int before_init = (comp->state & (ST_INSTANTIATED | ST_INITIALIZATION)) != 0;
     double sa = 0.0, sb = 0.0, sg = 0.0;
-    Filter fs[DIM_G], fh[DIM_I];
+    Filter fs[DIM_G], fh[ALEN_I];
     int k, j;
 
     for (k = 0; k < DIM_G; k++) sa += RA(alpha, k);
@@ -264,7 +264,7 @@ Status model_validate(ModelInstance *comp) {
                   SUM_TOL, sa, sb, sa + sb);
         return Error;
     }
-    if (!(fabs(sg - 1.0) <= SUM_TOL)) {
+    if (DIM_I > 0 && !(fabs(sg - 1.0) <= SUM_TOL)) { /* (no IG: no gamma) */
         log_error(comp,
                   "Supervisor: the participation factors must satisfy sum(gamma) = 1 (within %g), "
                   "got sum(gamma) = %.12g",

@@ -17,7 +17,7 @@ typedef struct {
 
 typedef struct {
     Filter fs[DIM_NOP][DIM_G]; /* active S_g(s) of slot j */
-    Filter fh[DIM_NOP][DIM_I]; /* active H_i(s) of slot j */
+    Filter fh[DIM_NOP][ALEN_I]; /* active H_i(s) of slot j (ALEN_I: at least 1) */
     int op_seen[DIM_NOP];      /* op_id[j] of the active set */
     double next_sample_k;      /* index k of the next sample time t0 + k T_s */
     double t0;                 /* start time (first sample) */

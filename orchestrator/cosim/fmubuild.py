@@ -12,13 +12,18 @@ never gets a stale FMU.
 
 Why compiled, not sized at instantiation: FMI 2.0 fixes the variables in modelDescription.xml,
 and an importer (fmpy, libcosim, an SSP tool) must see every node's ``Vmag[n]`` and every
-switch's ``sw[s]``; a build takes about a second and is cached.
+switch's ``sw[s]``; a build takes about a second and is cached.  A size may be 0 where the
+kind's ``[dims_min]`` allows it (the Network without switches, PV sites or load areas, the
+Supervisor without IGs): its arrays then have no variables.  Either FMI version is built
+(``fmi_version``; the FMI 2.0 one by default).
 
 Examples
 --------
 >>> from orchestrator.cosim import fmubuild
 >>> sorted(fmubuild.default_dims("Network"))
 ['N_AREA', 'N_DG', 'N_NODE', 'N_PV', 'N_SW']
+>>> fmubuild.smallest_dims("Network")["N_PV"], fmubuild.smallest_dims("Network")["N_NODE"]
+(0, 1)
 """
 
 from __future__ import annotations
@@ -37,7 +42,14 @@ from pathlib import Path
 from orchestrator.cosim import cache
 from orchestrator.cosim.files import read_toml, zip_folder
 
-__all__ = ["BuildError", "source_dir", "cache_dir", "default_dims", "build_variant"]
+__all__ = [
+    "BuildError",
+    "source_dir",
+    "cache_dir",
+    "default_dims",
+    "smallest_dims",
+    "build_variant",
+]
 
 #: compiler flags of the FMU build (fmus/CMakeLists.txt uses the same)
 CFLAGS = (
@@ -80,6 +92,14 @@ def default_dims(kind: str) -> dict[str, int]:
     return dict(read_toml(path, BuildError, "FMU description").get("dims", {}))
 
 
+def smallest_dims(kind: str) -> dict[str, int]:
+    """The smallest value of each structural size of ``kind``: 0 where ``[dims_min]`` of its
+    model.toml allows an empty array, else 1."""
+    path = source_dir() / kind / "model.toml"
+    lowest = read_toml(path, BuildError, "FMU description").get("dims_min", {})
+    return {k: int(lowest.get(k, 1)) for k in default_dims(kind)}
+
+
 def _platform() -> str:
     m = platform.machine().lower()
     if m in ("x86_64", "amd64"):
@@ -89,24 +109,33 @@ def _platform() -> str:
     return f"{m}-linux"
 
 
-def _sources(kind: str) -> list[Path]:
+def _sources(kind: str, fmi_version: int = 2) -> list[Path]:
     src = source_dir()
     common = src / "common"
     files = [src / "codegen.py", src / kind / "model.toml"]
     files += sorted((src / kind).glob("*.[ch]"))
-    files += sorted(common.glob("*.[ch]")) + sorted((common / "fmi2").glob("*.h"))
+    files += [common / f for f in ("runtime.c", "runtime.h", "runtime_types.h")]
+    files += [common / f"fmi{fmi_version}Functions.c"]
+    files += sorted((common / f"fmi{fmi_version}").glob("*.h"))
     return files
 
 
-def _key(kind: str, dims: Mapping[str, int], resources: Mapping[str, bytes]) -> str:
-    """The build's content: kind, sizes, platform, resources and every source file."""
+def _key(
+    kind: str, dims: Mapping[str, int], resources: Mapping[str, bytes], fmi_version: int = 2
+) -> str:
+    """The build's content: kind, sizes, platform, FMI version, resources and every source
+    file."""
     return cache.digest(
         (
             kind,
             dict(dims),
             _platform(),
+            fmi_version,
             {name: hashlib.sha256(data).hexdigest() for name, data in resources.items()},
-            {str(f.relative_to(source_dir())): cache.file_digest(f) for f in _sources(kind)},
+            {
+                str(f.relative_to(source_dir())): cache.file_digest(f)
+                for f in _sources(kind, fmi_version)
+            },
         )
     )
 
@@ -121,6 +150,7 @@ def build_variant(
     kind: str,
     dims: Mapping[str, int],
     resources: Mapping[str, bytes] | None = None,
+    fmi_version: int = 2,
 ) -> Path:
     """The FMU of ``kind`` with the structural sizes ``dims``, built once and cached.
 
@@ -129,9 +159,12 @@ def build_variant(
     kind : str
         An FMU kind with a folder under :func:`source_dir` (``Network``, ``Supervisor``, ...).
     dims : mapping of str to int
-        Sizes that differ from :func:`default_dims` (the others keep their values); each >= 1.
+        Sizes that differ from :func:`default_dims` (the others keep their values); each at
+        least its :func:`smallest_dims` (0 or 1).
     resources : mapping of str to bytes, optional
         Files for the FMU's ``resources/`` folder (they replace the kind's own).
+    fmi_version : {2, 3}
+        The FMI version of the build.
 
     Returns
     -------
@@ -141,44 +174,57 @@ def build_variant(
     Raises
     ------
     BuildError
-        For an unknown size name, a size below 1, or a failed code generation or compilation.
+        For an unknown size name, a size below its smallest, another FMI version, or a
+        failed code generation or compilation.
     """
     base = default_dims(kind)
+    lowest = smallest_dims(kind)
     for name, value in dims.items():
         if name not in base:
             raise BuildError(f"{kind}: unknown size {name!r} (known: {', '.join(sorted(base))})")
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise BuildError(f"{kind}: size {name} = {value!r} must be an integer >= 1")
+        if isinstance(value, bool) or not isinstance(value, int) or value < lowest[name]:
+            raise BuildError(
+                f"{kind}: size {name} = {value!r} must be an integer >= {lowest[name]}"
+            )
+    if fmi_version not in (2, 3):
+        raise BuildError(f"{kind}: fmi_version = {fmi_version!r} must be 2 or 3")
     full = {**base, **dims}
     src = source_dir()
     res = dict(resources) if resources is not None else {
         p.name: p.read_bytes() for p in sorted((src / kind / "resources").glob("*"))
     }  # fmt: skip
-    key = _key(kind, full, res)
+    key = _key(kind, full, res, fmi_version)
     out = cache_dir() / f"{kind}-{key[:20]}" / f"{kind}.fmu"
     if out.is_file():
         return out
     out.parent.mkdir(parents=True, exist_ok=True)
+    v3 = fmi_version == 3
     with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
         tmp = Path(tmp)
         gen, stage = tmp / "gen", tmp / "stage"
         dim_args = [a for k, v in sorted(full.items()) for a in ("--dim", f"{k}={v}")]
         _run([sys.executable, str(src / "codegen.py"), str(src / kind / "model.toml"), str(gen),
               *dim_args], f"code generation of {kind}")  # fmt: skip
-        common = [src / "common" / f for f in ("runtime.c", "fmi2Functions.c")]
+        common = [src / "common" / f for f in ("runtime.c", f"fmi{fmi_version}Functions.c")]
         c_files = sorted((src / kind).glob("*.c")) + common
-        binary = stage / "binaries" / _platform() / f"{kind}.so"
+        # FMI 3.0 names the platform by architecture and OS (x86_64-linux)
+        plat = _platform().replace("linux64", "x86_64-linux") if v3 else _platform()
+        binary = stage / "binaries" / plat / f"{kind}.so"
         binary.parent.mkdir(parents=True)
-        inc = [f"-I{d}" for d in (gen, src / kind, src / "common", src / "common" / "fmi2")]
+        layer = src / "common" / f"fmi{fmi_version}"
+        inc = [f"-I{d}" for d in (gen, src / kind, src / "common", layer)]
         cc = os.environ.get("CC", "cc")
         _run([cc, *CFLAGS, *inc, *map(str, c_files), "-o", str(binary), "-lm"],
              f"compilation of {kind}")  # fmt: skip
         (stage / "sources").mkdir()
-        for f in _sources(kind)[2:] + [gen / "model_vars.h"]:
+        generated = [gen / "model_vars.h"]
+        generated += [gen / "model_vars3.h", gen / "fmi3" / "buildDescription.xml"] if v3 else []
+        for f in _sources(kind, fmi_version)[2:] + generated:
             shutil.copy(f, stage / "sources" / f.name)
         (stage / "documentation").mkdir()
         shutil.copy(gen / f"{kind}.md", stage / "documentation" / f"{kind}.md")
-        shutil.copy(gen / "modelDescription.xml", stage / "modelDescription.xml")
+        xml = gen / "fmi3" / "modelDescription.xml" if v3 else gen / "modelDescription.xml"
+        shutil.copy(xml, stage / "modelDescription.xml")
         if res:
             (stage / "resources").mkdir()
             for name, data in res.items():

@@ -248,25 +248,21 @@ def unit_fmu(model: network.NetworkModel, kind: str, fmi_version: int = 2) -> Pa
     n_sg = sum(d.kind == "synchronous" for d in model.dgs)
     n_ig = len(model.dgs) - n_sg
     if kind == "Supervisor":
-        if n_sg == 0 or n_ig == 0:
+        if n_sg == 0:
             raise ScenarioError(
-                f"{model.name}: {n_sg} SGs and {n_ig} IGs; the Supervisor FMU needs at least "
-                "one of each (an SG holds the voltage and the COI, an IG takes the T_H share)"
+                f"{model.name}: no SG; the Supervisor FMU needs one (an SG holds the voltage "
+                "and its inertia is the COI's)"
             )
         return fmubuild.build_variant("Supervisor", {"G": n_sg, "I": n_ig})
     if kind == "Network":
+        # a size of 0 (no switch, load area or PV site) is an FMU without those arrays
         dims = {
             "N_NODE": len(model.nodes),
-            "N_SW": max(1, len(model.switches)),
+            "N_SW": len(model.switches),
             "N_DG": len(model.dgs),
             "N_AREA": len(model.areas),
-            "N_PV": max(1, len(model.pv)),
+            "N_PV": len(model.pv),
         }
-        if not model.switches or not model.pv:
-            raise ScenarioError(
-                f"{model.name}: {len(model.switches)} switches and {len(model.pv)} PV sites; "
-                "the Network FMU needs at least one of each"
-            )
         res = {"network.txt": network.format_resource(model).encode()}
         return fmubuild.build_variant("Network", dims, res)
     raise ValueError(f"unknown FMU kind {kind!r}")

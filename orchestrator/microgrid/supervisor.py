@@ -74,6 +74,8 @@ def sizes(fmu=None) -> dict[str, int]:
     def largest(pattern: str) -> tuple[int, ...]:
         matches = (re.fullmatch(pattern, n) for n in names)
         found = [tuple(int(x) for x in m.groups()) for m in matches if m]
+        if not found:  # a size of 0: the FMU has no such array
+            return (0, 0, 0)
         return tuple(max(f[k] for f in found) for k in range(len(found[0])))
 
     nop, g, nc = largest(r"S_den\[(\d+),(\d+),(\d+)\]")

@@ -263,6 +263,9 @@ def test_variant_build_is_cached_by_content(tmp_path, monkeypatch):
         fmubuild.build_variant("Network", {"N_X": 3}, res)
     with pytest.raises(fmubuild.BuildError, match="N_NODE = 0 must be an integer >= 1"):
         fmubuild.build_variant("Network", {**dims, "N_NODE": 0}, res)
+    # a feeder may have no PV site (a size of 0), not fewer
+    with pytest.raises(fmubuild.BuildError, match="N_PV = -1 must be an integer >= 0"):
+        fmubuild.build_variant("Network", {**dims, "N_PV": -1}, res)
 
 
 # ------------------------------------------------------------------ against pandapower

@@ -150,6 +150,57 @@ def test_a_feeder_without_pv_switch_area_or_ig_runs(tmp_path):
     assert float(np.max(np.abs(r.data["sup.df"].to_numpy()))) < 1e-9
 
 
+def test_fmus_of_a_size_of_0_have_no_such_variables_in_either_fmi_version(tmp_path):
+    """The Network without switches, PV sites and load areas and the Supervisor without IGs,
+    built as FMI 2.0 and FMI 3.0: no sw, P_pv, energized, beta, gamma or H_* variable (not
+    an empty one); both versions valid; the Network's voltages are the power flow's and the
+    Supervisor's SG outputs equal in both versions."""
+    from fmi_driver import OK, driver
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    from orchestrator.cosim import fmubuild
+    from orchestrator.microgrid import builder
+
+    doc = {"dg": [{"bus": 1, "kind": "SG", "s_rated_mva": 0.2}]}
+    model = feeder.from_pandapower(_pn("panda_four_load_branch"), doc, "p4.toml").model
+    pf = builder.operating_point(model, ())
+    g, b = nw.default_norton_admittances(model)
+    i_n = nw.norton_currents(model, pf, g, b)
+    res = {"network.txt": nw.format_resource(model).encode()}
+    dims = {"N_NODE": len(model.nodes), "N_SW": 0, "N_DG": 1, "N_AREA": 0, "N_PV": 0}
+    sup_in = {"alpha[1]": 1.0, "M[1]": 2.0, "S_rated[1]": 0.2, "omega[1]": 1.001}
+    out = {}
+    for v in (2, 3):
+        net_fmu = fmubuild.build_variant("Network", dims, res, fmi_version=v)
+        sup_fmu = fmubuild.build_variant("Supervisor", {"G": 1, "I": 0}, fmi_version=v)
+        for fmu, gone in (
+            (net_fmu, ("sw", "P_pv", "energized")),
+            (sup_fmu, ("beta", "gamma", "H_num", "H_den", "xH", "dFR_ig", "sfc_ig")),
+        ):
+            assert validate_fmu(str(fmu)) == [], fmu
+            names = {x.name.split("[")[0] for x in read_model_description(str(fmu)).modelVariables}
+            assert not names & set(gone), names & set(gone)
+        d = driver(v, net_fmu)
+        try:
+            start = {"G_N[1]": float(g[0]), "B_N[1]": float(b[0])}
+            start |= {"I_re[1]": float(i_n[0].real), "I_im[1]": float(i_n[0].imag)}
+            assert d.init(start) == OK, d.last_error()
+            vmag = [d.get(f"Vmag[{k + 1}]") for k in range(len(model.nodes))]
+        finally:
+            d.free()
+        np.testing.assert_allclose(vmag, np.abs(pf.v), atol=1e-9)
+        d = driver(v, sup_fmu)
+        try:
+            assert d.init(sup_in) == OK, d.last_error()
+            for k in range(50):  # 0.5 s: a few SFC samples
+                assert d.step(k * 1e-2, 1e-2) == OK, d.last_error()
+            out[v] = [d.get(n) for n in ("f_coi", "sfc_sg[1]", "dFR_sg[1]")]
+        finally:
+            d.free()
+    assert out[2] == out[3] and out[2][1] < 0, out
+
+
 # ------------------------------------------------------------------ 4. per-unit filter
 
 
