@@ -469,7 +469,7 @@ static int topology(ModelInstance *comp) {
     int k, head = 0, tail = 0;
     for (k = 0; k < d->n_branch; k++) {
         const NetBranch *b = &d->branch[k];
-        net->closed[k] = b->in_service && (b->sw < 0 || BA(sw, b->sw));
+        net->closed[k] = b->in_service && (b->sw < 0 || (b->sw < DIM_N_SW && BA(sw, b->sw)));
     }
     memset(net->live, 0, (size_t)net->n * sizeof(int));
     for (k = 0; k < d->n_dg; k++) {
@@ -983,7 +983,7 @@ static void prepare(ModelInstance *comp) {
             net->aq1[i] = s * nd->q0 * nd->iq;
             net->aq0[i] = s * nd->q0 * nd->pq;
         }
-        for (k = 0; k < d->n_pv; k++) {
+        for (k = 0; k < d->n_pv && k < DIM_N_PV; k++) { /* (n_pv is DIM_N_PV, checked) */
             net->ppv[d->pv[k].node] += RA(P_pv, k);
             net->ap0[d->pv[k].node] -= RA(P_pv, k);
         }
@@ -1196,7 +1196,7 @@ static void outputs(ModelInstance *comp) {
         RA(P_dg, k) = vr * tr + vi * ti;
         RA(Q_dg, k) = vi * tr - vr * ti;
     }
-    for (a = 0; a < d->n_area; a++) {
+    for (a = 0; a < d->n_area && a < DIM_N_AREA; a++) { /* (n_area is DIM_N_AREA) */
         int all = 1;
         for (k = 0; k < d->area[a].n; k++) all &= net->live[d->area_node[d->area[a].first + k]];
         BA(energized, a) = all;
