@@ -27,6 +27,7 @@ Every field::
     [network]
     pandapower = "create_cigre_network_mv"   # or: file = "feeder.json" (beside this file)
     kwargs = { with_der = "pv_wind" }        # optional: arguments of that function
+    seed = 0                                 # optional: of Python's random for that function
     zip = [1.4, -2.0, 1.6]                   # optional: ZIP (Z, I, P) of every load
     s_base_mva = 50.0                        # optional: default the sum of the DG ratings
 
@@ -133,7 +134,7 @@ _FMU_KIND = {"SG": "SynchronousGenerator", "IG": "InverterGenerator"}
 #: parameters the builder sets from the feeder and the operating point, not the file
 _BUILDER_SET = ("S_rated", "S_base", "P0", "Q0", "V0", "theta0", "f0", "V_base", "V_re", "V_im")
 _TOP_KEYS = {"name", "description", "network", "dg", "switch", "fault", "area"}
-_NETWORK_KEYS = {"file", "pandapower", "kwargs", "zip", "s_base_mva"}
+_NETWORK_KEYS = {"file", "pandapower", "kwargs", "seed", "zip", "s_base_mva"}
 _DG_KEYS = {"name", "bus", "kind", "s_rated_mva", "mode", "parameters"}
 _SWITCH_KEYS = {"name", "id", "element", "line", "from_bus", "to_bus", "length_km", "std_type"}
 _SWITCH_KEYS |= {"like", "kind", "closed"}
@@ -162,11 +163,16 @@ class Microgrid:
     notes : list of str
         What the conversion changed: the upstream grid left out at islanding, the elements
         a DG replaces, the normally-open points made ties (also ``model.notes``).
+    switch_ids : tuple of str
+        The model's switch of each ``[[switch]]`` table, in file order: the name a
+        scenario's operations give it (a pandapower name made valid: ``Switch 14`` is
+        ``Switch_14``).
     """
 
     model: NetworkModel
     source: str = ""
     notes: list[str] = field(default_factory=list)
+    switch_ids: tuple[str, ...] = ()
 
 
 def _fail(element: str, problem: str, todo: str) -> FeederError:
@@ -230,7 +236,10 @@ def pandapower_net(spec: dict, base_dir: Path, where: str = "[network]"):
     ----------
     spec : dict
         ``file`` (a ``pandapower.to_json`` file, relative to ``base_dir``) or ``pandapower``
-        (a function of ``pandapower.networks``) with optional ``kwargs``.
+        (a function of ``pandapower.networks``) with optional ``kwargs`` and ``seed`` (default
+        0): the function runs with Python's ``random`` seeded so and restored after, because
+        the Kerber networks draw each branch-out cable's type from it: a file gives the same
+        network on every read.
     base_dir : Path
         Folder of the microgrid file.
     where : str
@@ -239,8 +248,11 @@ def pandapower_net(spec: dict, base_dir: Path, where: str = "[network]"):
     Raises
     ------
     FeederError
-        If neither or both are given, the file is missing or the function unknown.
+        If neither or both are given, the file is missing, the function unknown or the seed
+        not an integer.
     """
+    import random
+
     import pandapower as pp
     import pandapower.networks as pn
 
@@ -253,6 +265,12 @@ def pandapower_net(spec: dict, base_dir: Path, where: str = "[network]"):
             "a pandapower.to_json file beside this one, or a pandapower.networks function",
         )
     if "file" in spec:
+        if "seed" in spec:
+            raise _fail(
+                f"{where} seed",
+                "is for a pandapower.networks function, not a file",
+                "leave seed out",
+            )
         path = base_dir / str(spec["file"])
         if not path.is_file():
             raise _fail(f"{where} file", f"{path} does not exist", "give a path beside this file")
@@ -275,6 +293,11 @@ def pandapower_net(spec: dict, base_dir: Path, where: str = "[network]"):
     kwargs = spec.get("kwargs", {})
     if not isinstance(kwargs, dict):
         raise _fail(f"{where} kwargs", "must be a table", "kwargs = { name = value }")
+    seed = spec.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32:
+        raise _fail(f"{where} seed", f"{seed!r} is not an integer from 0 to 2**32 - 1", "seed = 0")
+    state = random.getstate()
+    random.seed(seed)
     try:
         return fn(**kwargs)
     except (TypeError, ValueError, KeyError) as exc:
@@ -283,6 +306,8 @@ def pandapower_net(spec: dict, base_dir: Path, where: str = "[network]"):
             f"pandapower.networks.{name}: {exc}",
             f"see help(pandapower.networks.{name})",
         ) from exc
+    finally:
+        random.setstate(state)
 
 
 def _lookup(table) -> dict[Any, int]:
@@ -807,6 +832,13 @@ def from_pandapower(net, doc: dict, where: str = "microgrid") -> Microgrid:
 
 def _convert(net, doc: dict) -> Microgrid:
     _check_keys(doc, _TOP_KEYS, "top level")
+    name = doc.get("name", "feeder")
+    if not isinstance(name, str) or not _NAME_RE.fullmatch(name):
+        raise _fail(
+            "top level name",
+            f"{name!r} is not a valid name of the Network FMU's resource file",
+            'write name = "..." with 1-31 of A-Z a-z 0-9 _ . : + -',
+        )
     netspec = doc.get("network", {})
     _check_keys(netspec, _NETWORK_KEYS, "[network]")
     buses = _lookup(net.bus)
@@ -955,7 +987,7 @@ def _convert(net, doc: dict) -> Microgrid:
         pv.append(PVSite(f"PV{sg}", f"b{bus}", float(row.p_mw) * float(row.scaling) / s_base))
 
     model = NetworkModel(
-        name=str(doc.get("name", "feeder")),
+        name=name,
         s_base_mva=s_base,
         v_base_kv=level,
         f_hz=f_hz,
@@ -970,7 +1002,9 @@ def _convert(net, doc: dict) -> Microgrid:
     )
     _check_reach(model, net, dg_specs)
     _check_start(model, net, dg_specs)
-    return Microgrid(model, notes=list(notes))
+    # (one table per line, in file order: _declared_switches refuses a second one)
+    ids = tuple(name for name, _kind, _closed, _w in declared.values())
+    return Microgrid(model, notes=list(notes), switch_ids=ids)
 
 
 def _branch(row, ln: int, z_base: float, f_hz: float, in_service: bool) -> Branch:
@@ -1100,6 +1134,12 @@ def load(path: str | Path) -> Microgrid:
         if isinstance(cause, tomllib.TOMLDecodeError | UnicodeDecodeError):
             raise _fail(label, f"not valid TOML: {cause}", "fix the syntax there") from exc
         raise
+    if "name" not in doc and not _NAME_RE.fullmatch(path.stem):
+        raise _fail(
+            f"{label}: top level name",
+            f"{path.stem!r} (the file's stem, the default name) is not a valid name",
+            'write name = "..." with 1-31 of A-Z a-z 0-9 _ . : + -',
+        )
     try:
         net = pandapower_net(doc.get("network", {}), path.parent)
     except FeederError as exc:

@@ -370,6 +370,16 @@ EDITS = [
         lambda t: t.replace('kind = "SG"', 'kind = "IG"'),
         "[[dg]]: no SG",
     ),
+    (
+        "name too long",
+        lambda t: t.replace('name = "cigre_mv"', f'name = "cigre_mv_{"x" * 30}"'),
+        f"top level name: 'cigre_mv_{'x' * 30}' is not a valid name",
+    ),
+    (
+        "seed not an integer",
+        lambda t: t.replace("[network]\n", "[network]\nseed = 1.5\n"),
+        "[network] seed: 1.5 is not an integer from 0 to 2**32 - 1",
+    ),
 ]
 
 
@@ -384,6 +394,21 @@ def test_every_problem_is_found_when_the_file_is_read_in_one_format(tmp_path, wh
     msg = str(exc.value)
     assert message in msg, msg
     assert MESSAGE.match(msg), msg
+
+
+def test_a_file_stem_that_is_no_valid_name_needs_a_name_field(tmp_path):
+    """The model's name defaults to the file's stem; one the Network FMU cannot carry is
+    found when the file is read, not when the FMU starts."""
+    text = (FEEDERS / "cigre_mv.toml").read_text().replace('name = "cigre_mv"\n', "")
+    path = tmp_path / f"cigre_mv_{'x' * 30}.toml"
+    path.write_text(text)
+    with pytest.raises(feeder.FeederError) as exc:
+        feeder.load(path)
+    msg = str(exc.value)
+    assert msg.startswith(f"{path.name}: top level name: 'cigre_mv_{'x' * 30}' (the file's stem"), (
+        msg
+    )
+    assert 'write name = "..."' in msg
 
 
 def test_a_scenario_names_its_microgrid_file_as_the_other_messages_do(tmp_path):
