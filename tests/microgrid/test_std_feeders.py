@@ -56,20 +56,21 @@ def _source_net(path: Path):
         random.setstate(state)
 
 
-def _bus(net, ref) -> int:
+def _index(table, ref) -> int:
+    """A file's reference to a bus or line: its pandapower index, or its unique name."""
     if isinstance(ref, int):
         return ref
-    hits = net.bus.index[net.bus["name"] == ref]
+    hits = table.index[table["name"] == ref]
     assert len(hits) == 1, ref
     return int(hits[0])
+
+
+def _bus(net, ref) -> int:
+    return _index(net.bus, ref)
 
 
 def _line(net, ref) -> int:
-    if isinstance(ref, int):
-        return ref
-    hits = net.line.index[net.line["name"] == ref]
-    assert len(hits) == 1, ref
-    return int(hits[0])
+    return _index(net.line, ref)
 
 
 @cache

@@ -191,7 +191,8 @@ def shared_power_flow(
     ``p_nom`` at unity power factor) and the reference
     ``V = v_ref + 0j`` at the first DG's node.  A conventional power flow (pandapower with
     distributed slack) shares only P and holds every DG's |V|; here each DG's |V| is what
-    makes its Q its share, which is the operating point the DGs' AVRs then hold.
+    makes its Q its share: the operating point each DG starts from (after a switching the
+    units' own controls decide what is held: docs/feeders.md).
 
     Parameters
     ----------
