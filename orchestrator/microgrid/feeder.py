@@ -1003,7 +1003,7 @@ def _convert(net, doc: dict) -> Microgrid:
     _check_reach(model, net, dg_specs)
     _check_start(model, net, dg_specs)
     # (one table per line, in file order: _declared_switches refuses a second one)
-    ids = tuple(name for name, _kind, _closed, _w in declared.values())
+    ids = tuple(sid for sid, _kind, _closed, _w in declared.values())
     return Microgrid(model, notes=list(notes), switch_ids=ids)
 
 
