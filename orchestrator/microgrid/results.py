@@ -119,6 +119,27 @@ def operating_points(scn, model=None, data: pd.DataFrame | None = None) -> pd.Da
     return df[[c for c in order + ["note"] if c in df]]
 
 
+def _interval_ends(scn, model, result) -> pd.DataFrame:
+    """The rows of a run that :func:`operating_points` reads: the last one of each
+    topology's interval, in the DGs' columns only, taken from the run's chunks (a long
+    run's results file is never read whole)."""
+    start = builder.start_topology(model, scn.start_topology)
+    t0 = np.array([t for _, t, _ in builder.topology_sequence(model, start, scn.operations)])
+    wanted = [c for trio in _unit_columns(model) for c in trio if c in result.columns]
+    last: dict[int, pd.DataFrame] = {}
+    for chunk in result.chunks(wanted):
+        if not len(chunk):
+            continue
+        t = chunk.index.to_numpy(dtype=float)
+        # interval k holds t0[k] <= t < t0[k + 1]; the last one holds up to the stop time
+        k = np.searchsorted(t0, t, side="right") - 1
+        for j in np.unique(k[k >= 0]):
+            last[int(j)] = chunk.iloc[[int(np.flatnonzero(k == j)[-1])]]
+    if not last:
+        return pd.DataFrame(columns=wanted)
+    return pd.concat([last[j] for j in sorted(last)])
+
+
 def write_tables(scn, result, out: str | Path) -> list[Path]:
     """Write ``nodes.csv``, ``operating_points.csv`` (and ``microgrid.md`` for a feeder
     with notes) of a run into ``out``; returns the paths."""
@@ -126,7 +147,7 @@ def write_tables(scn, result, out: str | Path) -> list[Path]:
     model = builder.microgrid_of(scn)
     paths = [out / "nodes.csv", out / "operating_points.csv"]
     node_table(model).to_csv(paths[0], index=False)
-    operating_points(scn, model, result.data).to_csv(paths[1], index=False)
+    operating_points(scn, model, _interval_ends(scn, model, result)).to_csv(paths[1], index=False)
     if model.notes:
         lines = [f"# {model.name}", ""]
         lines += [

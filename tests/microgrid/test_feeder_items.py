@@ -297,7 +297,7 @@ def test_the_results_map_nodes_to_buses_record_hz_and_each_operating_point(tmp_p
     assert list(nodes["bus"]) == kept
     assert list(nodes["name"]) == [net.bus.at[b, "name"] for b in kept]
     assert list(nodes["column"]) == [f"net.Vmag[{k}]" for k in range(1, len(kept) + 1)]
-    res = pd.read_csv(tmp_path / "results.csv", index_col=0)
+    res = pd.read_parquet(tmp_path / "results.parquet").set_index("time")
     assert set(nodes["column"]) <= set(res.columns)
     np.testing.assert_allclose(res["sup.f_coi_Hz"], res["sup.f_coi"] * 50.0, rtol=1e-15)
     ops = pd.read_csv(tmp_path / "operating_points.csv")
