@@ -1,37 +1,59 @@
-"""Step-size convergence of the master and the DG sub-step: single-event study, both orderings.
+"""Step-size convergence of the master: coupling methods, orderings and the DG sub-step.
 
 Usage::
 
-    MGCOSIM_FMU_DIR=<dir with the FMUs> PYTHONPATH=. python benchmarks/bench_convergence.py \
-        [--stop 25] [--cases 2 1] [--steps 0.5 1 2 5 10] [--ref-step 0.1] [--ref-engine python]
-        [--substeps 0.1 0.25 0.5 1] [--substep-steps 0.5 1] [--grid 10] [--tol 1] [--out DIR]
+    PYTHONPATH=. python benchmarks/bench_convergence.py [--scenario FILE] [--stop 25]
+        [--cases 2 1] [--steps 0.5 1 2 5 10] [--methods rotation derotated ...]
+        [--orderings feedthrough jacobi] [--refs feedthrough:derotated:2 ...]
+        [--ref-step 0.05] [--substeps 0.1 0.25 0.5 1] [--substep-steps 0.5 1] [--grid 10]
+        [--tol 1] [--out DIR]
 
-For each case, the single-event scenario (``scenarios/single_event.toml``: TSW4 closes at
-5 s, SSW1 opens at 15 s) runs with the orderings ``"feedthrough"`` and ``"jacobi"`` at every
+For each case the scenario (default ``scenarios/single_event.toml``: TSW4 closes at 5 s,
+SSW1 opens at 15 s) runs with every coupling method (``--methods``) and ordering at every
 communication step h.  The COI frequency ``sup.f_coi`` (pu, times 60 Hz) is recorded on a
 common 10 ms grid (decimation = 10 ms / h, so every h samples the same instants).
 
-References, independent of the ordering under test: each ordering runs at ``--ref-step``
-(0.1 ms) and at half of it with ``--ref-engine`` (the Python engine, the reference loop of
-the master); the master's coupling error is first order in h, so the Richardson
-extrapolation ``2 f(h_ref / 2) - f(h_ref)`` of each ordering estimates the exact (h -> 0)
-solution.  The two orderings reach it from very different errors (Jacobi's one-step lag is
-about 100 times larger), so the agreement of their two extrapolations measures the
-references' own error; it is printed per case.  Every run of an ordering is compared with
-the reference of the **other** ordering (column "max |f - f_ref|"), and also with its own
-(column "max vs own ref.").
+Methods (docs/convergence.md; ``orchestrator/cosim/extrapolation.py``), written
+``METHOD[/INPUTS]``:
+
+``rotation``
+    The DG voltages turn with the COI frequency deviation within a step; everything else is
+    held (the default of the master; the scenario's engine).
+``difference``, ``derotated``
+    The DG voltages from their last two communication points (the backward difference of
+    the phasor; or of the de-rotated phasor plus the exact rotation), restarted at every
+    event point; by default also the SG speeds into the Supervisor and the Supervisor's
+    references dFR into the DGs (restarted at its sample instants t0 + j T_s).  Python engine.
+``pc``
+    A predictor-corrector step with rollback by FMU state (``benchmarks/predictor_corrector.py``)
+    on top of ``derotated``.  Python engine.
+
+``INPUTS`` (``+``-joined) chooses what is extrapolated: ``V`` (the DG voltages), ``omega``
+(the speeds into the Supervisor), ``dFR`` (the references into the DGs), ``I`` (the DG
+currents into the Network, which removes the Network's lag in the Jacobi ordering); the
+default is ``V`` for ``rotation`` and ``V+omega+dFR`` otherwise.
+
+References (``--refs ORDERING:METHOD:ORDER``), independent of the runs they judge: each
+runs at ``--ref-step`` and half of it, and the Richardson extrapolation of the given order
+p, ``(2^p f(h/2) - f(h)) / (2^p - 1)``, estimates the exact (h -> 0) solution (p = 1 for
+``rotation``, whose error is first order; p = 2 for a second-order method).  A run is
+compared with the first reference whose ordering or method differs from its own (column
+"max |f - f_ref|", with its time and the rms over the run, and the reference used) and
+with a reference of its own ordering and method if there is one ("max vs own ref.").  The
+agreement of the first two references measures the references' own error; it is printed
+per case.  The fitted order of a method is the log-log slope of its error against h over
+the steps whose error is above ten times the references' agreement.
 
 The DG sub-step (``h_int`` of the SynchronousGenerator and InverterGenerator FMUs: their
-RK4 step inside a doStep) is studied at the steps ``--substep-steps``: feedthrough runs with
-every ``--substeps`` value not above the step (the FMUs' default sub-step is in the other
-rows, column "h_int").  The references do not depend on it (at h_ref the sub-step is h_ref).
+RK4 step inside a doStep) is studied at the steps ``--substep-steps`` with the first method:
+feedthrough runs with every ``--substeps`` value not above the step (the FMUs' default
+sub-step is in the other rows, column "h_int").
 
-For every run the table gives the largest and the rms frequency error over the whole run, the
-time of the largest error, the frequency nadir, the master's wall time (``Result.wall_time``:
-instantiation to the last step, without building the scenario) and communication steps per
-second.  The recommended default h is the largest step whose maximum error is below
-``--tol`` (1 mHz) for both orderings (and, separately, per ordering); from the smallest step
-of each ordering, ``error ~ C h`` gives the step that the criterion needs.
+For every run the table gives the largest and the rms frequency error, the time of the
+largest error, the frequency nadir, the master's wall time (``Result.wall_time``:
+instantiation to the last step, without building the scenario), the wall time per
+communication step and the FMI calls per step.  The recommended h of a method is the
+largest step whose maximum error is below ``--tol`` (1 mHz).
 
 Case 1 needs the FFC design (``orchestrator.analysis.ffc``); when that module does not exist,
 or case 1 fails to build or run, the output says so and the study goes on with the other
@@ -57,26 +79,188 @@ import pandas as pd
 
 from orchestrator.analysis import ffc
 from orchestrator.cosim import fmus
+from orchestrator.cosim.master import ExtrapolatedInput, Master
 from orchestrator.microgrid import builder, scenario
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from predictor_corrector import PredictorCorrector  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 F0 = 60.0  # Hz
 ORDERINGS = ("feedthrough", "jacobi")
 DG_KINDS = ("SynchronousGenerator", "InverterGenerator")
+METHODS = ("rotation", "difference", "derotated", "pc")
+INPUT_GROUPS = ("V", "omega", "dFR", "I")
 
 
-def other(ordering: str) -> str:
-    """The other ordering of :data:`ORDERINGS`.
+@dataclass(frozen=True)
+class Candidate:
+    """A coupling method and the inputs it extrapolates (``METHOD[/INPUTS]``)."""
+
+    method: str
+    inputs: frozenset
+
+    @property
+    def name(self) -> str:
+        default = parse_candidate(self.method).inputs
+        if self.inputs == default:
+            return self.method
+        return self.method + "/" + "+".join(g for g in INPUT_GROUPS if g in self.inputs)
+
+
+def parse_candidate(spec: str) -> Candidate:
+    """``rotation``, ``derotated/V+omega``, ... as a :class:`Candidate`.
 
     Parameters
     ----------
-    ordering : str
+    spec : str
 
     Returns
     -------
-    str
+    Candidate
     """
-    return ORDERINGS[1 - ORDERINGS.index(ordering)]
+    method, _, inputs = spec.partition("/")
+    if method not in METHODS:
+        raise ValueError(f"method {method!r} of {spec!r} must be one of {METHODS}")
+    if inputs:
+        groups = frozenset(inputs.split("+"))
+        bad = groups - set(INPUT_GROUPS)
+        if bad or "V" not in groups:
+            raise ValueError(
+                f"inputs {inputs!r} of {spec!r}: '+'-joined groups of {INPUT_GROUPS}, with V"
+            )
+    else:
+        groups = frozenset({"V"} if method == "rotation" else {"V", "omega", "dFR"})
+    if method == "rotation" and groups != {"V"}:
+        raise ValueError(f"{spec!r}: rotation extrapolates the DG voltages (V) only")
+    return Candidate(method, groups)
+
+
+def supervisor_sample_period(system: builder.System) -> float | None:
+    """The Supervisor's sampling period T_s of its SFC outputs (None if it is continuous).
+
+    Parameters
+    ----------
+    system : System
+
+    Returns
+    -------
+    float or None
+    """
+    start = {
+        **fmus.start_values("Supervisor"),
+        **next(c.start for c in system.components if c.name == "sup"),
+    }
+    sampled = start.get("sampled", True)
+    if isinstance(sampled, str):
+        sampled = sampled.strip().lower() in ("true", "1")
+    return float(start["T_s"]) if sampled else None
+
+
+def extrapolated_inputs(system: builder.System, groups) -> list[ExtrapolatedInput]:
+    """The scalar inputs of the test microgrid that a candidate extrapolates.
+
+    Parameters
+    ----------
+    system : System
+    groups : set of str
+        Of :data:`INPUT_GROUPS` (``V`` is the rotating inputs, not listed here).
+
+    Returns
+    -------
+    list of ExtrapolatedInput
+    """
+    out = []
+    t_s = supervisor_sample_period(system)
+    for c in system.connections:
+        if "omega" in groups and c.dst == "sup" and c.dst_var.startswith("omega["):
+            out.append(ExtrapolatedInput(c.dst, c.dst_var))
+        elif "dFR" in groups and c.src == "sup" and c.dst_var == "dFR":
+            out.append(ExtrapolatedInput(c.dst, c.dst_var, sample_period=t_s))
+        elif "I" in groups and c.dst == "net" and c.dst_var.startswith(("I_re[", "I_im[")):
+            out.append(ExtrapolatedInput(c.dst, c.dst_var))
+    return out
+
+
+def make_master(system: builder.System, s: scenario.Scenario, cand: Candidate) -> Master:
+    """The master of one run: the scenario's (``rotation``) or the candidate's.
+
+    Parameters
+    ----------
+    system : System
+    s : Scenario
+    cand : Candidate
+
+    Returns
+    -------
+    Master
+    """
+    if cand.method == "rotation":
+        return builder.make_master(system, s)
+    cls = PredictorCorrector if cand.method == "pc" else Master
+    return cls(
+        system.components,
+        system.connections,
+        step=s.step,
+        ordering=s.ordering,
+        record=system.record,
+        decimation=s.decimation,
+        signals=system.signals,
+        rotating_inputs=builder.rotating_inputs(system),
+        engine="python",
+        extrapolation="derotated" if cand.method == "pc" else cand.method,
+        extrapolated_inputs=extrapolated_inputs(system, cand.inputs),
+    )
+
+
+def calls_per_step(m: Master, steps: int) -> float:
+    """FMI calls per communication step of a run's stepping loop (events excluded).
+
+    Parameters
+    ----------
+    m : Master
+        After its run.
+    steps : int
+
+    Returns
+    -------
+    float
+    """
+    if isinstance(m, PredictorCorrector):
+        return m.calls / max(steps, 1)
+    plan = m.plan_text().splitlines()
+    return sum(1 for x in plan if x != "events") + len(m.components)  # + one doStep each
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A reference solution: an ordering and a method at h_ref and h_ref / 2, Richardson
+    extrapolated with the method's order."""
+
+    ordering: str
+    cand: Candidate
+    order: int
+
+    @property
+    def name(self) -> str:
+        return f"{self.ordering}:{self.cand.name}:{self.order}"
+
+
+def parse_reference(spec: str) -> Reference:
+    """``feedthrough:derotated:2`` as a :class:`Reference`.
+
+    Parameters
+    ----------
+    spec : str
+
+    Returns
+    -------
+    Reference
+    """
+    parts = spec.split(":")
+    if len(parts) != 3 or parts[0] not in ORDERINGS or parts[2] not in ("1", "2"):
+        raise ValueError(f"reference {spec!r} must be ORDERING:METHOD:ORDER (order 1 or 2)")
+    return Reference(parts[0], parse_candidate(parts[1]), int(parts[2]))
 
 
 @dataclass
@@ -91,10 +275,13 @@ class Run:
     steps: int
     wall: float  # s
     engine: str = ""
-    max_err: float = math.nan  # Hz, against the other ordering's reference
+    method: str = "rotation"  # the candidate's name
+    calls: float = math.nan  # FMI calls per step
+    max_err: float = math.nan  # Hz, against the first reference of another ordering/method
     t_max_err: float = math.nan  # s
     rms_err: float = math.nan  # Hz
-    own_err: float = math.nan  # Hz, largest error against the own ordering's reference
+    ref: str = ""  # the reference of max_err
+    own_err: float = math.nan  # Hz, against the reference of the own ordering and method
     role: str = ""  # "ref. run" or ""
 
 
@@ -159,8 +346,10 @@ def run_one(
     grid: float,
     h_int: float | None = None,
     engine: str | None = None,
+    cand: Candidate | None = None,
+    ffc_sets=None,
 ) -> Run:
-    """Run the scenario at one step and ordering; the COI frequency on the common grid.
+    """Run the scenario at one step, ordering and method; the COI frequency on the grid.
 
     Parameters
     ----------
@@ -173,12 +362,18 @@ def run_one(
     h_int : float, optional
         The DG FMUs' sub-step in seconds (default: the FMUs' own).
     engine : {"compiled", "python"}, optional
-        The master's engine (default: the scenario's).
+        The engine of a ``rotation`` run (default: the scenario's; the other methods run
+        in the Python engine).
+    cand : Candidate, optional
+        The coupling method (default: ``rotation``).
+    ffc_sets : optional
+        The FFC design of the scenario (default: designed here, ``ffc.sets_for``).
 
     Returns
     -------
     Run
     """
+    cand = cand or parse_candidate("rotation")
     s = scn.with_changes(
         step=step,
         ordering=ordering,
@@ -186,22 +381,28 @@ def run_one(
         record=("sup.f_coi",),
         engine=engine or scn.engine,
     )
-    system = builder.build(s, ffc.sets_for(s))
+    system = builder.build(s, ffc.sets_for(s) if ffc_sets is None else ffc_sets)
     if h_int is not None:
         dg = set(system.sg + system.ig)
         for comp in system.components:
             if comp.name in dg:
                 comp.start = {**comp.start, "h_int": h_int}
-    res = builder.make_master(system, s).run(s.stop_time, system.events)
+    m = make_master(system, s, cand)
+    res = m.run(s.stop_time, system.events)
     if not res.ok:
-        raise RuntimeError(f"case {scn.case}, {ordering}, h = {step * 1e3:g} ms: {res.error}")
+        raise RuntimeError(
+            f"case {scn.case}, {cand.name}, {ordering}, h = {step * 1e3:g} ms: {res.error}"
+        )
     t = res.data.index.to_numpy()
     k = np.rint(t / grid).astype(np.int64)
     if np.max(np.abs(k * grid - t)) > 1e-6 * grid:
         raise RuntimeError(f"h = {step} s: recorded times are off the {grid} s grid")
     freq = pd.Series(res.data["sup.f_coi"].to_numpy() * F0, index=k)
     hi = h_int if h_int is not None else default_substep()
-    return Run(scn.case, ordering, step, hi, freq, res.steps, res.wall_time, s.engine)
+    return Run(
+        scn.case, ordering, step, hi, freq, res.steps, res.wall_time, m.engine, cand.name,
+        calls_per_step(m, res.steps),
+    )  # fmt: skip
 
 
 def errors(freq: pd.Series, ref: pd.Series, grid: float) -> tuple[float, float, float]:
@@ -230,13 +431,15 @@ def errors(freq: pd.Series, ref: pd.Series, grid: float) -> tuple[float, float, 
     return float(err[j]), float(freq.index[j] * grid), float(np.sqrt(np.mean(err**2)))
 
 
-def extrapolated(fine: pd.Series, coarse: pd.Series) -> pd.Series:
-    """First-order Richardson extrapolation ``2 f(h / 2) - f(h)`` of two runs.
+def extrapolated(fine: pd.Series, coarse: pd.Series, order: int = 1) -> pd.Series:
+    """Richardson extrapolation ``(2^p f(h / 2) - f(h)) / (2^p - 1)`` of two runs.
 
     Parameters
     ----------
     fine, coarse : pandas.Series
         The runs at h / 2 and h, on the same grid.
+    order : int
+        p, the order of the runs' error in h.
 
     Returns
     -------
@@ -244,28 +447,49 @@ def extrapolated(fine: pd.Series, coarse: pd.Series) -> pd.Series:
     """
     if not fine.index.equals(coarse.index):
         raise RuntimeError("the two reference runs are on different grids")
-    return 2.0 * fine - coarse
+    q = 2.0**order
+    return (q * fine - coarse) / (q - 1.0)
 
 
-def compare(run: Run, refs: dict[str, pd.Series], grid: float) -> None:
-    """Fill in the run's errors: against the other ordering's reference, and its own.
+def judge(run: Run, refs: dict[Reference, pd.Series]) -> tuple[Reference, Reference | None]:
+    """The reference a run is compared with (the first of another ordering or method) and
+    its own (same ordering and method), if any.
 
     Parameters
     ----------
     run : Run
-    refs : dict of str to pandas.Series
-        The extrapolated reference of each ordering.
+    refs : dict of Reference to pandas.Series
+
+    Returns
+    -------
+    (Reference, Reference or None)
+    """
+    own = next((r for r in refs if (r.ordering, r.cand.name) == (run.ordering, run.method)), None)
+    other = next((r for r in refs if r is not own), None)
+    if other is None:
+        raise RuntimeError(f"no reference independent of {run.method}, {run.ordering}")
+    return other, own
+
+
+def compare(run: Run, refs: dict[Reference, pd.Series], grid: float) -> None:
+    """Fill in the run's errors: against an independent reference, and its own.
+
+    Parameters
+    ----------
+    run : Run
+    refs : dict of Reference to pandas.Series
+        The extrapolated references.
     grid : float
         Sampling interval in seconds.
     """
-    run.max_err, run.t_max_err, run.rms_err = errors(run.freq, refs[other(run.ordering)], grid)
-    run.own_err = errors(run.freq, refs[run.ordering], grid)[0]
+    other, own = judge(run, refs)
+    run.max_err, run.t_max_err, run.rms_err = errors(run.freq, refs[other], grid)
+    run.ref = other.name
+    run.own_err = errors(run.freq, refs[own], grid)[0] if own is not None else math.nan
 
 
-def recommend(
-    runs: list[Run], tol: float, orderings=ORDERINGS, attr: str = "max_err"
-) -> float | None:
-    """The largest step whose maximum error is below ``tol`` for every given ordering.
+def recommend(runs: list[Run], tol: float, attr: str = "max_err") -> float | None:
+    """The largest step whose maximum error is below ``tol`` for every given run.
 
     Steps are taken in increasing order and the search stops at the first step that fails
     (a larger step that passes by chance after a failing one is not recommended).
@@ -273,13 +497,13 @@ def recommend(
     Parameters
     ----------
     runs : list of Run
-        The compared runs of one case (reference runs and sub-step variants excluded).
+        The compared runs of one case and method (reference runs and sub-step variants
+        excluded); all of them must pass at a step.
     tol : float
         Error criterion in Hz.
-    orderings : sequence of str
     attr : str
-        The error compared: ``"max_err"`` (against the other ordering's reference) or
-        ``"own_err"`` (against the ordering's own reference).
+        The error compared: ``"max_err"`` (against the independent reference) or
+        ``"own_err"`` (against the own reference).
 
     Returns
     -------
@@ -288,11 +512,33 @@ def recommend(
     """
     best = None
     for h in sorted({r.step for r in runs}):
-        at_h = [r for r in runs if r.step == h and r.ordering in orderings]
+        at_h = [r for r in runs if r.step == h]
         if not at_h or any(not (getattr(r, attr) < tol) for r in at_h):
             break
         best = h
     return best
+
+
+def fitted_order(runs: list[Run], floor: float) -> tuple[float, int]:
+    """The log-log slope of error against h over the runs whose error is above ``floor``.
+
+    Parameters
+    ----------
+    runs : list of Run
+        One method and ordering at several steps.
+    floor : float
+        Errors at or below it (in Hz) are left out.
+
+    Returns
+    -------
+    (float, int)
+        The slope (nan with fewer than two steps) and the number of steps fitted.
+    """
+    pts = sorted((r.step, r.max_err) for r in runs if r.max_err > floor)
+    if len(pts) < 2:
+        return math.nan, len(pts)
+    h, e = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+    return float(np.polyfit(h, e, 1)[0]), len(pts)
 
 
 def case_available(case: int) -> str | None:
@@ -327,6 +573,7 @@ def table(runs: list[Run]) -> pd.DataFrame:
         rows.append(
             {
                 "case": r.case,
+                "method": r.method,
                 "ordering": r.ordering,
                 "h_ms": round(r.step * 1e3, 6),
                 "h_int_ms": round(r.h_int * 1e3, 6),
@@ -334,10 +581,12 @@ def table(runs: list[Run]) -> pd.DataFrame:
                 "max_err_mHz": r.max_err * 1e3,
                 "t_max_err_s": r.t_max_err,
                 "rms_err_mHz": r.rms_err * 1e3,
+                "ref": r.ref,
                 "own_err_mHz": r.own_err * 1e3,
                 "f_min_Hz": float(r.freq.min()),
                 "wall_s": r.wall,
-                "steps_per_s": r.steps / r.wall if r.wall > 0 else math.nan,
+                "us_per_step": r.wall / r.steps * 1e6 if r.steps > 0 else math.nan,
+                "calls_per_step": r.calls,
             }
         )
     return pd.DataFrame(rows)
@@ -345,6 +594,7 @@ def table(runs: list[Run]) -> pd.DataFrame:
 
 HEADERS = {
     "case": "case",
+    "method": "method",
     "ordering": "ordering",
     "h_ms": "h [ms]",
     "h_int_ms": "h_int [ms]",
@@ -352,13 +602,16 @@ HEADERS = {
     "max_err_mHz": "max |f - f_ref| [mHz]",
     "t_max_err_s": "at t [s]",
     "rms_err_mHz": "rms [mHz]",
+    "ref": "reference",
     "own_err_mHz": "max vs own ref. [mHz]",
     "f_min_Hz": "f_min [Hz]",
     "wall_s": "wall [s]",
-    "steps_per_s": "steps/s",
+    "us_per_step": "us/step",
+    "calls_per_step": "FMI calls/step",
 }
 FORMATS = {
     "case": "{:d}",
+    "method": "{}",
     "ordering": "{}",
     "h_ms": "{:g}",
     "h_int_ms": "{:g}",
@@ -366,10 +619,12 @@ FORMATS = {
     "max_err_mHz": "{:.4g}",
     "t_max_err_s": "{:.2f}",
     "rms_err_mHz": "{:.4g}",
+    "ref": "{}",
     "own_err_mHz": "{:.4g}",
     "f_min_Hz": "{:.4f}",
     "wall_s": "{:.1f}",
-    "steps_per_s": "{:.0f}",
+    "us_per_step": "{:.1f}",
+    "calls_per_step": "{:.0f}",
 }
 
 
@@ -413,7 +668,7 @@ def format_markdown(df: pd.DataFrame) -> str:
     str
     """
     head = [HEADERS[c] for c in df.columns]
-    align = ["---" if c in ("ordering", "role") else "---:" for c in df.columns]
+    align = ["---" if c in ("method", "ordering", "role", "ref") else "---:" for c in df.columns]
     rows = [head, align, *_cells(df)]
     return "\n".join("| " + " | ".join(x.replace("|", "\\|") for x in r) + " |" for r in rows)
 
@@ -432,7 +687,7 @@ def main(argv: list[str] | None = None) -> int:
         0 when at least one case ran.
     """
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--stop", type=float, default=25.0, help="stop time in s (default 25)")
+    ap.add_argument("--stop", type=float, default=None, help="stop time in s (the scenario's)")
     ap.add_argument("--cases", type=int, nargs="+", default=[2, 1], help="cases (default 2 1)")
     ap.add_argument(
         "--steps",
@@ -441,25 +696,41 @@ def main(argv: list[str] | None = None) -> int:
         default=[0.5, 1.0, 2.0, 5.0, 10.0],
         help="steps h compared with the references, in ms",
     )
-    ap.add_argument("--ref-step", type=float, default=0.1, help="reference step in ms (0.1)")
+    ap.add_argument(
+        "--methods",
+        nargs="+",
+        default=["rotation", "difference", "derotated", "pc"],
+        help="coupling methods METHOD[/INPUTS] (module docstring)",
+    )
+    ap.add_argument(
+        "--orderings", nargs="+", choices=ORDERINGS, default=list(ORDERINGS), help="orderings"
+    )
+    ap.add_argument(
+        "--refs",
+        nargs="+",
+        default=["feedthrough:derotated:2", "feedthrough:rotation:1"],
+        help="references ORDERING:METHOD:ORDER (the first two's agreement is their error)",
+    )
+    ap.add_argument("--ref-step", type=float, default=0.05, help="reference step in ms (0.05)")
     ap.add_argument(
         "--ref-engine",
         choices=("python", "compiled"),
-        default="python",
-        help="engine of the reference runs (default python; the others use the scenario's)",
+        default="compiled",
+        help="engine of the rotation references (default compiled: the same results as the "
+        "Python engine, faster); the other methods run in the Python engine",
     )
     ap.add_argument(
         "--substeps",
         type=float,
         nargs="*",
-        default=[0.1, 0.25, 0.5, 1.0],
-        help="DG sub-steps h_int studied, in ms",
+        default=[],
+        help="DG sub-steps h_int studied, in ms (with the first method)",
     )
     ap.add_argument(
         "--substep-steps",
         type=float,
         nargs="*",
-        default=[0.5, 1.0],
+        default=[],
         help="steps h at which the DG sub-steps are studied, in ms",
     )
     ap.add_argument("--grid", type=float, default=10.0, help="common sampling grid in ms (10)")
@@ -472,18 +743,24 @@ def main(argv: list[str] | None = None) -> int:
     tol = args.tol * 1e-3
     h_ref = args.ref_step * 1e-3
     steps = sorted({h * 1e-3 for h in args.steps})
+    cands = [parse_candidate(m) for m in args.methods]
+    refs_spec = [parse_reference(r) for r in args.refs]
+    if len(refs_spec) < 2:
+        ap.error("--refs: at least two references (their agreement is their own error)")
     sub_default = default_substep()
     base = scenario.load(args.scenario)
+    stop = args.stop if args.stop is not None else base.stop_time
     ops = ", ".join(
-        f"{o.switch} {o.action}s at {o.time:g} s" for o in base.operations if o.time < args.stop
+        f"{o.switch} {o.action}s at {o.time:g} s" for o in base.operations if o.time < stop
     )
-    print(f"scenario {base.name} ({args.scenario.name}): {ops}; stop {args.stop:g} s")
+    print(f"scenario {base.name} ({args.scenario.name}): {ops}; stop {stop:g} s")
     print(
-        f"references: each ordering at h = {args.ref_step:g} and {args.ref_step / 2:g} ms "
-        f"({args.ref_engine} engine), extrapolated 2 f(h/2) - f(h); every run against the "
-        f"other ordering's reference; sup.f_coi x {F0:g} Hz every {args.grid:g} ms; criterion "
-        f"{args.tol:g} mHz; DG sub-step h_int = {sub_default * 1e3:g} ms unless the row says "
-        f"otherwise; runs under test: {base.engine} engine"
+        f"references: {', '.join(r.name for r in refs_spec)} (ordering:method:order), each "
+        f"at h = {args.ref_step:g} and {args.ref_step / 2:g} ms, Richardson-extrapolated; "
+        f"every run against the first reference of another ordering or method; "
+        f"sup.f_coi x {F0:g} Hz every {args.grid:g} ms; criterion {args.tol:g} mHz; DG "
+        f"sub-step h_int = {sub_default * 1e3:g} ms unless the row says otherwise; rotation "
+        f"runs under test: {base.engine} engine, the other methods: python engine"
     )
     all_runs: list[Run] = []
     lines: list[str] = []
@@ -491,23 +768,31 @@ def main(argv: list[str] | None = None) -> int:
     def ms(h):
         return "none of the steps" if h is None else f"{h * 1e3:g} ms"
 
+    def log(msg):
+        print(msg, file=sys.stderr, flush=True)
+
     for case in args.cases:
         why = case_available(case)
         # operations after the stop time are left out (a shortened study)
-        ops_in = tuple(o for o in base.operations if o.time < args.stop)
-        scn = base.with_changes(case=case, stop_time=args.stop, operations=ops_in)
-        ref_runs: dict[tuple[str, float], Run] = {}
+        ops_in = tuple(o for o in base.operations if o.time < stop)
+        scn = base.with_changes(case=case, stop_time=stop, operations=ops_in)
+        ref_runs: dict[tuple[Reference, float], Run] = {}
+        sets = None
         if why is None:
             try:
-                for o in ORDERINGS:
+                sets = ffc.sets_for(scn)
+                for ref in refs_spec:
                     for h in (h_ref, h_ref / 2):
                         t0 = time.perf_counter()
-                        ref_runs[(o, h)] = r = run_one(scn, o, h, grid, engine=args.ref_engine)
+                        r = run_one(
+                            scn, ref.ordering, h, grid, engine=args.ref_engine, cand=ref.cand,
+                            ffc_sets=sets,
+                        )  # fmt: skip
                         r.role = "ref. run"
-                        print(
-                            f"  case {case} reference {o:>11s} h = {h * 1e3:g} ms: "
-                            f"{time.perf_counter() - t0:.1f} s",
-                            file=sys.stderr,
+                        ref_runs[(ref, h)] = r
+                        log(
+                            f"  case {case} reference {ref.name} h = {h * 1e3:g} ms: "
+                            f"{time.perf_counter() - t0:.1f} s"
                         )
             except Exception as exc:  # noqa: BLE001 - report and go on with other cases
                 why = f"it does not run: {type(exc).__name__}: {exc}"
@@ -515,68 +800,72 @@ def main(argv: list[str] | None = None) -> int:
             print(f"\ncase {case}: not available yet: {why}")
             continue
         refs = {
-            o: extrapolated(ref_runs[(o, h_ref / 2)].freq, ref_runs[(o, h_ref)].freq)
-            for o in ORDERINGS
+            ref: extrapolated(
+                ref_runs[(ref, h_ref / 2)].freq, ref_runs[(ref, h_ref)].freq, ref.order
+            )
+            for ref in refs_spec
         }
-        agree, t_agree, rms_agree = errors(refs["feedthrough"], refs["jacobi"], grid)
-        raw = errors(
-            ref_runs[("feedthrough", h_ref / 2)].freq, ref_runs[("jacobi", h_ref / 2)].freq, grid
-        )[0]
-        plan = [(o, h, None) for o in ORDERINGS for h in steps]
+        r0, r1 = refs_spec[0], refs_spec[1]
+        agree, t_agree, rms_agree = errors(refs[r0], refs[r1], grid)
+        raw = errors(ref_runs[(r0, h_ref / 2)].freq, ref_runs[(r1, h_ref / 2)].freq, grid)[0]
+        plan = [(c, o, h, None) for c in cands for o in args.orderings for h in steps]
         for h in sorted({x * 1e-3 for x in args.substep_steps}):
             for hi in sorted({x * 1e-3 for x in args.substeps}):
                 if hi <= h * (1 + 1e-9) and abs(hi - sub_default) > 1e-12:
-                    plan.append(("feedthrough", h, hi))
+                    plan.append((cands[0], "feedthrough", h, hi))
         runs = []
-        for ordering, h, hi in plan:
-            r = run_one(scn, ordering, h, grid, h_int=hi)
+        for cand, ordering, h, hi in plan:
+            try:
+                r = run_one(scn, ordering, h, grid, h_int=hi, cand=cand, ffc_sets=sets)
+            except (RuntimeError, ValueError) as exc:
+                log(f"  case {case} {cand.name} {ordering} h = {h * 1e3:g} ms: {exc}")
+                lines.append(
+                    f"case {case}: {cand.name}, {ordering}, h = {h * 1e3:g} ms failed: {exc}"
+                )
+                continue
             compare(r, refs, grid)
             runs.append(r)
-            print(
-                f"  case {case} {ordering:>11s} h = {h * 1e3:g} ms, h_int = {r.h_int * 1e3:g} "
-                f"ms: max {r.max_err * 1e3:.4g} mHz, {r.wall:.1f} s",
-                file=sys.stderr,
+            log(
+                f"  case {case} {cand.name:>12s} {ordering:>11s} h = {h * 1e3:g} ms, h_int = "
+                f"{r.h_int * 1e3:g} ms: max {r.max_err * 1e3:.4g} mHz, {r.wall:.1f} s"
             )
         for r in ref_runs.values():
             compare(r, refs, grid)
-        main_runs = [r for r in runs if r.h_int == sub_default]
-        rec = {"both": recommend(main_runs, tol)}
-        for o in ORDERINGS:
-            rec[o] = recommend(main_runs, tol, (o,))
         lines.append(
-            f"case {case}: the two references (feedthrough and jacobi, each extrapolated from "
+            f"case {case}: the references {r0.name} and {r1.name} (each from "
             f"{args.ref_step:g} and {args.ref_step / 2:g} ms) differ by {agree * 1e3:.3g} mHz at "
-            f"most (at t = {t_agree:.2f} s, rms {rms_agree * 1e3:.2g} mHz); the raw "
+            f"most (at t = {t_agree:.2f} s, rms {rms_agree * 1e3:.2g} mHz); their raw "
             f"{args.ref_step / 2:g} ms runs differ by {raw * 1e3:.3g} mHz"
         )
-        lines.append(
-            f"case {case}: recommended default h = {ms(rec['both'])} (the largest h with "
-            f"max |f - f_ref| < {args.tol:g} mHz for both orderings); feedthrough alone: "
-            f"{ms(rec['feedthrough'])}, jacobi alone: {ms(rec['jacobi'])}"
-        )
-        h_tol = {}
-        for o in ORDERINGS:
-            r0 = min((r for r in main_runs if r.ordering == o), key=lambda r: r.step)
-            h_tol[o] = tol / (r0.max_err / r0.step) if r0.max_err > 0 else math.inf
-        lines.append(
-            f"case {case}: with error ~ C h (from the smallest step) the criterion needs "
-            f"h < {h_tol['feedthrough'] * 1e3:.2g} ms (feedthrough), "
-            f"h < {h_tol['jacobi'] * 1e3:.2g} ms (jacobi)"
-        )
+        main_runs = [r for r in runs if r.h_int == sub_default]
+        for cand in cands:
+            for o in args.orderings:
+                mine = [r for r in main_runs if r.method == cand.name and r.ordering == o]
+                if not mine:
+                    continue
+                slope, n = fitted_order(mine, 10 * agree)
+                errs = ", ".join(f"{r.step * 1e3:g} ms: {r.max_err * 1e3:.4g}" for r in mine)
+                lines.append(
+                    f"case {case}: {cand.name}, {o}: max |f - f_ref| [mHz] {errs}; fitted "
+                    f"order {slope:.2f} over {n} steps (error > 10 x the references' "
+                    f"agreement); largest h below {args.tol:g} mHz: {ms(recommend(mine, tol))}"
+                )
         for h in sorted({r.step for r in runs if r.h_int != sub_default}):
             at = sorted(
-                (r for r in runs if r.ordering == "feedthrough" and r.step == h),
+                (r for r in runs if r.ordering == "feedthrough" and r.step == h
+                 and r.method == cands[0].name),
                 key=lambda r: r.h_int,
-            )
+            )  # fmt: skip
             errs = ", ".join(f"{r.h_int * 1e3:g} ms: {r.max_err * 1e3:.4g}" for r in at)
             lines.append(
-                f"case {case}: DG sub-step at h = {h * 1e3:g} ms (feedthrough), max |f - f_ref| "
-                f"[mHz] by h_int: {errs}"
+                f"case {case}: DG sub-step at h = {h * 1e3:g} ms ({cands[0].name}, feedthrough), "
+                f"max |f - f_ref| [mHz] by h_int: {errs}"
             )
-        case_runs = [*ref_runs.values(), *runs]
+        order_of = {c.name: k for k, c in enumerate(cands)}
+        all_runs += sorted(ref_runs.values(), key=lambda r: (r.method, r.step))
         all_runs += sorted(
-            case_runs,
-            key=lambda r: (r.role != "ref. run", ORDERINGS.index(r.ordering), r.step, r.h_int),
+            runs,
+            key=lambda r: (order_of[r.method], ORDERINGS.index(r.ordering), r.step, r.h_int),
         )
 
     if not all_runs:

@@ -48,6 +48,7 @@ import numpy as np
 
 from orchestrator.cosim import core
 from orchestrator.cosim.delays import DelayLine
+from orchestrator.cosim.extrapolation import METHODS, Extrapolation
 from orchestrator.cosim.fmi import Unit2, Unit3, Writer, open_unit
 from orchestrator.cosim.results import ResultWriter
 from orchestrator.cosim.system import (
@@ -55,6 +56,7 @@ from orchestrator.cosim.system import (
     Connection,
     Delivery,
     Event,
+    ExtrapolatedInput,
     Result,
     RotatingInput,
     Signal,
@@ -75,12 +77,14 @@ __all__ = [
     "Delivery",
     "Signal",
     "RotatingInput",
+    "ExtrapolatedInput",
     "SimulationError",
     "Result",
     "Master",
     "ORDERINGS",
     "RECORD_POINTS",
     "ENGINES",
+    "EXTRAPOLATIONS",
     "record_mask",
     "write_result",
 ]
@@ -89,6 +93,8 @@ ORDERINGS = ("jacobi", "feedthrough")
 #: when the Jacobi ordering records a value at t (``Master(record_point=...)``)
 RECORD_POINTS = ("mixed", "before-inputs", "after-inputs")
 ENGINES = ("compiled", "python")
+#: the input extrapolation methods (:mod:`orchestrator.cosim.extrapolation`)
+EXTRAPOLATIONS = METHODS
 
 
 class _Get:
@@ -179,57 +185,72 @@ class _Set:
             self.unit.check(st, f"fmi2SetReal({', '.join(self.names)})", t)
 
 
-class _Rotate:
-    """Send the time derivative of rotating phasor inputs (after the inputs are set).
+class _Extrapolate:
+    """Send the extrapolated inputs' lines (after the inputs are set): the line of
+    :class:`~orchestrator.cosim.extrapolation.Extrapolation` at this point, per unit with
+    all of its extrapolated inputs.  An FMI 2.0 unit gets (u_k, du_k) through one
+    ``fmi2SetRealInputDerivatives``; an FMI 3.0 unit keeps them for its Intermediate Update
+    callback, which sets u_k + du_k (t_s - t_k) at each intermediate time t_s of the step
+    (:mod:`orchestrator.cosim.fmi`)."""
 
-    An FMI 2.0 unit gets (u_k, du_k) through ``fmi2SetRealInputDerivatives``; an FMI 3.0
-    unit keeps them for its Intermediate Update callback, which sets u_k + du_k (t_s - t_k)
-    at each intermediate time t_s of the step (:mod:`orchestrator.cosim.fmi`)."""
+    __slots__ = ("ex", "calls", "values", "epoch", "buf", "view", "perm", "src")
 
-    __slots__ = (
-        "unit", "refs", "order", "buf", "src", "rate", "omega_b", "fn", "name", "_bus", "extra"
-    )  # fmt: skip
-
-    def __init__(self, unit, rot: RotatingInput, src: tuple[int, int], rate: int, bus):
-        self.unit = unit
-        self.name = f"{rot.re}, {rot.im}"
-        self.refs = (ctypes.c_uint * 2)(unit.element(rot.re).vr, unit.element(rot.im).vr)
-        self.order = (ctypes.c_int * 2)(1, 1)
-        self.buf = (ctypes.c_double * 2)()
-        self.src, self.rate, self.omega_b = src, rate, rot.omega_b
-        self._bus = bus
-        self.extra = None
-        if unit.version == 2:
-            self.fn = unit.raw["fmi2SetRealInputDerivatives"]
-        else:
-            for n in (rot.re, rot.im):
-                if not (unit.info.caps.intermediate_update and unit.element(n).intermediate_update):
-                    raise ValueError(
-                        f"rotating input {unit.name}.{n}: an FMI 3.0 unit takes it through "
-                        "Intermediate Update (providesIntermediateUpdate and the input's "
-                        'intermediateUpdate="true"), which this unit does not declare'
-                    )
-            self.fn = None
-            # (writer, t_k, u_k, du_k) read by the unit's Intermediate Update callback
-            self.extra = [unit.writer([rot.re, rot.im]), 0.0, np.zeros(2), np.zeros(2)]
-            unit.extrapolations.append(self.extra)
+    def __init__(self, ex: Extrapolation, groups, values: np.ndarray, epoch):
+        # groups: (unit, [(input name, position in the line)]) in call order; the
+        # derivatives of all calls sit in one buffer, each call's run contiguous
+        self.ex, self.values, self.epoch = ex, values, epoch
+        n_all = sum(len(items) for _, items in groups)
+        self.buf = (ctypes.c_double * max(n_all, 1))()
+        self.view = np.frombuffer(self.buf, dtype=np.float64)[:n_all]
+        self.perm = np.array([k for _, items in groups for _, k in items], dtype=np.intp)
+        self.src = ex.sources[self.perm]  # the bus slot of each input, in call order
+        self.calls = []
+        offset = 0
+        for unit, items in groups:
+            n = len(items)
+            names = [name for name, _ in items]
+            if unit.version == 2:
+                refs = (ctypes.c_uint * n)(*[unit.element(name).vr for name in names])
+                ptr = ctypes.cast(
+                    ctypes.byref(self.buf, offset * ctypes.sizeof(ctypes.c_double)),
+                    ctypes.POINTER(ctypes.c_double),
+                )
+                fn = unit.raw["fmi2SetRealInputDerivatives"]
+                call = (unit, names, refs, n, (ctypes.c_int * n)(*[1] * n), ptr, fn)
+            else:
+                for name in names:
+                    if not (
+                        unit.info.caps.intermediate_update
+                        and unit.element(name).intermediate_update
+                    ):
+                        raise ValueError(
+                            f"extrapolated input {unit.name}.{name}: an FMI 3.0 unit takes it "
+                            "through Intermediate Update (providesIntermediateUpdate and the "
+                            'input\'s intermediateUpdate="true"), which this unit does not declare'
+                        )
+                # (writer, t_k, u_k, du_k) read by the unit's Intermediate Update callback
+                extra = [unit.writer(names), 0.0, np.zeros(n), np.zeros(n)]
+                unit.extrapolations.append(extra)
+                call = (unit, names, extra, n, offset, None, None)
+            self.calls.append(call)
+            offset += n
 
     def __call__(self, t: float) -> None:
-        w = self.omega_b * self._bus[self.rate]
-        self.buf[0] = -w * self._bus[self.src[1]]
-        self.buf[1] = w * self._bus[self.src[0]]
-        self.send(t)
+        self.send(self.ex.step(t, self.values, self.epoch()).du, t)
 
-    def send(self, t: float) -> None:
-        """Give the unit (u_k, du_k) at t_k = t."""
-        if self.fn is None:
-            self.extra[1] = t
-            self.extra[2][:] = (self._bus[self.src[0]], self._bus[self.src[1]])
-            self.extra[3][:] = (self.buf[0], self.buf[1])
-            return
-        st = self.fn(self.unit.c, self.refs, 2, self.order, self.buf)
-        if st > 1:
-            self.unit.check(st, f"fmi2SetRealInputDerivatives({self.name})", t)
+    def send(self, du: np.ndarray, t: float) -> None:
+        """Give the units the line from t_k = t with the derivatives ``du`` (in the line's
+        order) and the values just set."""
+        self.view[:] = du[self.perm]
+        for unit, names, refs, n, order, ptr, fn in self.calls:
+            if fn is None:  # FMI 3.0: refs is the unit's extrapolation, order the offset
+                refs[1] = t
+                refs[2][:] = self.values[self.src[order : order + n]]
+                refs[3][:] = self.view[order : order + n]
+                continue
+            st = fn(unit.c, refs, n, order, ptr)
+            if st > 1:
+                unit.check(st, f"fmi2SetRealInputDerivatives({', '.join(names)})", t)
 
 
 class Master:
@@ -256,6 +277,15 @@ class Master:
     engine : {"compiled", "python"}
         The loop that steps the FMUs: the compiled core (default) or the Python loop (the
         reference).  Same calls, same results.
+    extrapolation : {"rotation", "difference", "derotated"}
+        How the rotating (and extrapolated) inputs move within a step
+        (:mod:`orchestrator.cosim.extrapolation`): ``"rotation"`` (the default) turns each
+        phasor at its rate; ``"difference"`` and ``"derotated"`` add the change since the
+        last communication point, restarted at every event point (second order in h;
+        Python engine only for now).
+    extrapolated_inputs : sequence of ExtrapolatedInput, optional
+        Scalar inputs extrapolated from their last two communication points (with
+        ``"difference"`` or ``"derotated"``).
     notes : dict, optional
         Copied into every :class:`Result` (counts the system's builder reports, for
         example deliveries dropped because they arrive after the stop time).
@@ -294,9 +324,25 @@ class Master:
         notes: dict | None = None,
         profile: bool = False,
         record_point: str = "mixed",
+        extrapolation: str = "rotation",
+        extrapolated_inputs: Sequence[ExtrapolatedInput] = (),
     ):
         if engine not in ENGINES:
             raise ValueError(f"engine = {engine!r} must be one of {ENGINES}")
+        if extrapolation not in EXTRAPOLATIONS:
+            raise ValueError(f"extrapolation = {extrapolation!r} must be one of {EXTRAPOLATIONS}")
+        if extrapolation == "rotation" and extrapolated_inputs:
+            raise ValueError(
+                "extrapolated_inputs need extrapolation = 'difference' or 'derotated' "
+                "('rotation' extrapolates rotating inputs only)"
+            )
+        if engine == "compiled" and extrapolation != "rotation":
+            raise ValueError(
+                f"extrapolation = {extrapolation!r}: the compiled engine implements "
+                "'rotation' only; use engine = 'python'"
+            )
+        self.extrapolation = extrapolation
+        self.extrapolated_inputs = list(extrapolated_inputs)
         self.engine = engine
         self.notes = dict(notes or {})
         self.profile = bool(profile)
@@ -324,9 +370,15 @@ class Master:
         self.progress = progress
         self._record = list(record) if record is not None else None
         self.units: dict[str, Unit2 | Unit3] = {}
+        # event points applied so far, and their number when the link sources were last
+        # read (the restart of the extrapolation, orchestrator/cosim/extrapolation.py)
+        self._epoch = 0
+        self._read_epoch = 0
 
     # ------------------------------------------------------------------ set-up
     def _instantiate(self, t0: float) -> None:
+        self._start_time = float(t0)
+        self._epoch = self._read_epoch = 0
         infos = {c.name: unit_info(c.name, c.fmu) for c in self.components}
         check_connections(self.connections, infos)
         for s in self.signals:
@@ -335,6 +387,7 @@ class Master:
             if el is None or el.causality != "input" or el.kind != "Real":
                 raise ValueError(f"signal {s.component}.{s.variable} is not a Real input")
         rotating = {r.component for r in self.rotating_inputs}
+        rotating |= {x.component for x in self.extrapolated_inputs}
         for comp in self.components:
             self.units[comp.name] = open_unit(comp, intermediate=comp.name in rotating)
         for comp in self.components:
@@ -455,30 +508,58 @@ class Master:
         else:
             self._events_at = 0  # events first: feedthrough outputs are read after them
             plan = self._feedthrough_plan(reads, sources, index, make_get)
-        # the derivatives of rotating phasor inputs, from the values just read
+        # the derivatives of the extrapolated inputs, from the values just read
+        extrapolation = self._extrapolation_plan(index)
+        if extrapolation is not None:
+            plan.append(extrapolation)
+        self.plan = plan
+
+    def _extrapolation_plan(self, index) -> _Extrapolate | None:
+        """The action that sends the extrapolated inputs' derivatives (None if there are
+        none): pairs first, then scalars, one call per unit in order of appearance."""
         feeds = {
             (c.dst, c.dst_var): index[(c.src, c.src_var)]
             for c in self.connections
             if c.link.is_ideal
         }
+        pairs, scalars = [], []
+        groups: dict[str, list[tuple[str, int]]] = {}
+        seen: set[tuple[str, str]] = set()
+
+        def claim(comp: str, var: str, what: str) -> int:
+            """The bus index that feeds an extrapolated input."""
+            if comp not in self.units:
+                raise ValueError(f"{what}: unknown component {comp!r}")
+            self.units[comp].element(var)
+            if (comp, var) in seen:
+                raise ValueError(f"{what}: {comp}.{var} is extrapolated twice")
+            seen.add((comp, var))
+            if (comp, var) not in feeds:
+                raise ValueError(f"{what} must be fed by zero-delay connections")
+            return feeds[(comp, var)]
+
         for rot in self.rotating_inputs:
-            try:
-                src = (feeds[(rot.component, rot.re)], feeds[(rot.component, rot.im)])
-            except KeyError:
+            what = f"rotating input {rot.component}.{rot.re}/{rot.im}"
+            src = (claim(rot.component, rot.re, what), claim(rot.component, rot.im, what))
+            k = 2 * len(pairs)
+            pairs.append((src[0], src[1], index[tuple(rot.rate_source)], rot.omega_b))
+            groups.setdefault(rot.component, []).extend([(rot.re, k), (rot.im, k + 1)])
+        for x in self.extrapolated_inputs:
+            src = claim(x.component, x.variable, f"extrapolated input {x.component}.{x.variable}")
+            el = self.units[x.component].element(x.variable)
+            if el.causality != "input" or el.variability != "continuous" or el.kind != "Real":
                 raise ValueError(
-                    f"rotating input {rot.component}.{rot.re}/{rot.im} must be fed by "
-                    "zero-delay connections"
-                ) from None
-            plan.append(
-                _Rotate(
-                    self.units[rot.component],
-                    rot,
-                    src,
-                    index[tuple(rot.rate_source)],
-                    self.bus_view,
+                    f"extrapolated input {x.component}.{x.variable} is not a continuous "
+                    "Real input"
                 )
-            )
-        self.plan = plan
+            # the scalars follow the pairs in the line
+            groups.setdefault(x.component, []).append((x.variable, 2 * len(pairs) + len(scalars)))
+            scalars.append((src, x.sample_period))
+        if not pairs and not scalars:
+            return None
+        ex = Extrapolation(self.extrapolation, pairs, scalars, self._start_time)
+        ordered = [(self.units[n], items) for n, items in groups.items()]
+        return _Extrapolate(ex, ordered, self.bus_view, lambda: self._read_epoch)
 
     def _feedthrough_plan(self, reads, sources, index, make_get):
         """Order gets and sets so each feedthrough output is read after its inputs."""
@@ -635,9 +716,12 @@ class Master:
             for k, action in enumerate(self.plan):
                 if k == self._events_at:
                     lines.append("events")
-                kind = {_Get: "get", _Set: "set", _Rotate: "der"}[type(action)]
-                names = action.name.split(", ") if kind == "der" else action.names
-                lines.append(f"{kind} {action.unit.name} {','.join(names)}")
+                if isinstance(action, _Extrapolate):
+                    for unit, names, *_ in action.calls:
+                        lines.append(f"der {unit.name} {','.join(names)}")
+                    continue
+                kind = {_Get: "get", _Set: "set"}[type(action)]
+                lines.append(f"{kind} {action.unit.name} {','.join(action.names)}")
             if self._events_at == len(self.plan):
                 lines.append("events")
             return "\n".join(lines) + "\n"
@@ -759,6 +843,8 @@ class Master:
 
     def _apply_events(self, ev: deque, t: float) -> None:
         eps = 1e-9 * max(1.0, abs(t))
+        if ev and ev[0].time <= t + eps:
+            self._epoch += 1  # a discontinuity: the extrapolation restarts
         while ev and ev[0].time <= t + eps:
             e = ev.popleft()
             if isinstance(e.variable, dict):
@@ -777,7 +863,11 @@ class Master:
         plan, split = self.plan, self._events_at
         for action in plan[:split]:
             action(t)
+        before = self._epoch
         if ev is not None:
             self._apply_events(ev, t)
+        # the values the extrapolation differences show this point's events in the
+        # feedthrough ordering (the link sources are read after them), not in Jacobi
+        self._read_epoch = before if self.ordering == "jacobi" else self._epoch
         for action in plan[split:]:
             action(t)

@@ -2,7 +2,8 @@
 
 A system is components (an FMU and its start values), connections (output -> input, each with
 a :class:`~orchestrator.cosim.delays.LinkModel`), events (values set at exact times),
-deliveries (events sent together over a link), time signals and rotating phasor inputs.
+deliveries (events sent together over a link), time signals, rotating phasor inputs and
+extrapolated scalar inputs.
 :class:`~orchestrator.cosim.master.Master` runs one with either engine and returns a
 :class:`Result`; a failed FMU call is a :class:`SimulationError`.
 
@@ -38,6 +39,7 @@ __all__ = [
     "Delivery",
     "Signal",
     "RotatingInput",
+    "ExtrapolatedInput",
     "SimulationError",
     "Result",
     "STATUS",
@@ -145,6 +147,21 @@ class RotatingInput:
     im: str
     rate_source: tuple[str, str]
     omega_b: float
+
+
+@dataclass
+class ExtrapolatedInput:
+    """A scalar Real input that the master extrapolates within a step from its last two
+    communication points (``Master(extrapolation="difference" or "derotated")``, see
+    :mod:`orchestrator.cosim.extrapolation`); it must be fed by a zero-delay connection.
+
+    ``sample_period``: the source output is sampled and held every ``sample_period``
+    seconds from the start time (it jumps there), so no difference spans a sample instant;
+    None for an output that is continuous between events."""
+
+    component: str
+    variable: str
+    sample_period: float | None = None
 
 
 class SimulationError(RuntimeError):

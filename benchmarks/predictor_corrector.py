@@ -1,0 +1,111 @@
+"""A predictor-corrector step with rollback by FMU state: a candidate coupling of
+``benchmarks/bench_convergence.py`` (docs/convergence.md), measured and not chosen.
+
+Each communication step from t_k to t_{k+1} (feedthrough ordering, Python engine):
+
+1. predictor: every unit stores its state (``fmi2GetFMUstate``) and steps with the master's
+   extrapolation (:mod:`orchestrator.cosim.extrapolation`); the outputs at t_{k+1} are read
+   and the Network is evaluated there (no events), which gives the predicted inputs
+   u^p_{k+1};
+2. corrector: every unit goes back to t_k (``fmi2SetFMUstate``) and steps again with each
+   extrapolated input on the chord u_k + (u^p_{k+1} - u_k) (t - t_k) / h
+   (:meth:`~orchestrator.cosim.extrapolation.Extrapolation.chord`; a sampled input whose
+   sample instant is t_{k+1} is held).
+
+Twice the doSteps and the reads of a step, plus a state copy and restore per unit; no
+restart is needed at events (both ends of the chord lie on one side of them).  The class
+reuses the Python engine's plan; it refuses delayed links (the predicted reads would send
+packets into the delay lines).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import time
+from collections import deque
+
+import numpy as np
+import pandas as pd
+
+from orchestrator.cosim import master as _m
+
+
+class PredictorCorrector(_m.Master):
+    """:class:`~orchestrator.cosim.master.Master` with a predictor-corrector step (Python
+    engine, feedthrough ordering).  ``calls`` counts the FMI calls of the stepping loop."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs["engine"] = "python"
+        super().__init__(*args, **kwargs)
+        if self.ordering != "feedthrough":
+            raise ValueError("the predictor-corrector step is written for the feedthrough ordering")
+        self.calls = 0
+
+    def _run_python(self, stop_time: float, events: list, start_time: float) -> _m.Result:
+        wall = time.perf_counter()
+        grid = _m.time_grid(start_time, stop_time, self.step, [e.time for e in events])
+        recorded = _m.record_mask(grid, start_time, self.step, self.decimation)
+        cols = [f"{c}.{v}" for c, v in self._record_list()]
+        rows = np.full((int(recorded.sum()), len(cols)), np.nan)
+        times = np.full(len(rows), np.nan)
+        error, k_done, rec = None, 0, 0
+        try:
+            self._instantiate(start_time)
+            self._build()
+            if self.lines:
+                raise ValueError("the predictor-corrector step takes zero-delay links only")
+            ev = deque(events)
+            self._apply_events(ev, start_time)
+            for g in self.read_all:
+                g(start_time)
+            for _ in range(2):
+                self._evaluate(start_time)
+            for u in self.units.values():
+                u.check(u.raw["fmi2ExitInitializationMode"](u.c), "fmi2ExitInitializationMode", 0)
+            units = list(self.units.values())
+            saved = [ctypes.c_void_p() for _ in units]
+            reads = [a for a in self.plan if isinstance(a, (_m._Get, _m._Set))]
+            ders = [a for a in self.plan if isinstance(a, _m._Extrapolate)]
+            per_eval = sum(1 for _ in reads) + sum(len(a.calls) for a in ders)
+            bus = self.bus_view
+            for k in range(len(grid) - 1):
+                t, t_next = grid[k], grid[k + 1]
+                self._evaluate(t, ev)
+                if recorded[k]:
+                    times[rec], rows[rec] = t, bus[self.record_idx]
+                    rec += 1
+                h = t_next - t
+                at_k = bus.copy()
+                for u, s in zip(units, saved, strict=True):
+                    u.check(u.raw["fmi2GetFMUstate"](u.c, ctypes.byref(s)), "fmi2GetFMUstate", t)
+                    u.check(u._do_step(u.c, t, h, 1), "fmi2DoStep", t)
+                for a in reads:  # the predicted outputs and Network solution at t_next
+                    a(t_next)
+                predicted = bus.copy()
+                for u, s in zip(units, saved, strict=True):
+                    u.check(u.raw["fmi2SetFMUstate"](u.c, s), "fmi2SetFMUstate", t)
+                bus[:] = at_k
+                for a in ders:
+                    a.send(a.ex.chord(t, at_k, t_next, predicted).du, t)
+                for u in units:
+                    u.check(u._do_step(u.c, t, h, 1), "fmi2DoStep", t)
+                # evaluate + get/set state + 2 doSteps + predicted reads + corrector ders
+                self.calls += (
+                    per_eval + 4 * len(units) + len(reads) + sum(len(a.calls) for a in ders)
+                )
+                k_done = k + 1
+            t = grid[-1]
+            self._evaluate(t, ev)
+            if recorded[-1]:
+                times[rec], rows[rec] = t, bus[self.record_idx]
+                rec += 1
+            for u, s in zip(units, saved, strict=True):
+                u.raw["fmi2FreeFMUstate"](u.c, ctypes.byref(s))
+        except _m.SimulationError as exc:
+            error = exc
+        finally:
+            for u in self.units.values():
+                u.free()
+            self.units.clear()
+        data = pd.DataFrame(rows[:rec], index=pd.Index(times[:rec], name="time"), columns=cols)
+        return _m.Result(data, error, k_done, time.perf_counter() - wall, dict(self.notes))
