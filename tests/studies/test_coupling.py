@@ -1,0 +1,87 @@
+"""The second-order coupling on the microgrid, short window (docs/convergence.md).
+
+Case 1 (FFC) of the single-event study with TSW4's closing moved to t_op = 0.2 s, stopped
+0.3 s later: the window holds the operation, its FFC delivery and the fastest part of the
+transient (where the full study's largest errors are).  The method under test is
+``"derotated"`` (Python engine) with the DG voltages, the SG speeds into the Supervisor and
+the Supervisor's references into the DGs extrapolated (``extrapolated_inputs`` of
+``benchmarks/bench_convergence.py``, the study's own choice of inputs).
+
+References, each independent of the other: ``"derotated"`` at 0.1 and 0.05 ms with the
+second-order Richardson extrapolation ``(4 f(h/2) - f(h)) / 3``, and today's ``"rotation"``
+at the same steps (compiled engine) with the first-order one ``2 f(h/2) - f(h)``.
+
+Checked: flat before the operation; the two references agree far below the errors under
+test; the method's error falls by about 4 when h halves (2 -> 1 ms), the rotation's by
+about 2 (1 -> 0.5 ms); and at 2 ms the method is more accurate than the rotation at 0.5 ms.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from orchestrator.analysis import ffc
+from orchestrator.microgrid import scenario
+from orchestrator.microgrid.scenario import Operation
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+import bench_convergence as bench  # noqa: E402
+
+GRID = 0.01  # s
+T_OP, STOP = 0.2, 0.5
+REF_STEPS = (1e-4, 5e-5)
+
+
+@pytest.fixture(scope="module")
+def freq() -> dict[tuple[str, float], pd.Series]:
+    base = scenario.load(ROOT / "scenarios" / "single_event.toml")
+    first = base.operations[0]
+    op = Operation(time=T_OP, switch=first.switch, action=first.action, ffc=first.ffc)
+    scn = base.with_changes(case=1, stop_time=STOP, operations=(op,))
+    sets = ffc.sets_for(scn)
+    plan = [("derotated", h) for h in (2e-3, 1e-3, *REF_STEPS)]
+    plan += [("rotation", h) for h in (1e-3, 5e-4, *REF_STEPS)]
+    out = {}
+    for method, h in plan:
+        cand = bench.parse_candidate(method)
+        out[(method, h)] = bench.run_one(scn, "feedthrough", h, GRID, cand=cand, ffc_sets=sets).freq
+    return out
+
+
+def _max(a: pd.Series, b: pd.Series) -> float:
+    return float(np.max(np.abs(a.to_numpy() - b.to_numpy())))
+
+
+def _refs(freq) -> tuple[pd.Series, pd.Series]:
+    second = bench.extrapolated(freq[("derotated", 5e-5)], freq[("derotated", 1e-4)], order=2)
+    first = bench.extrapolated(freq[("rotation", 5e-5)], freq[("rotation", 1e-4)], order=1)
+    return second, first
+
+
+def test_flat_before_the_operation(freq):
+    before = freq[("derotated", 2e-3)].index < round(T_OP / GRID)
+    for (_, _), f in freq.items():
+        np.testing.assert_allclose(f.to_numpy()[before], 60.0, rtol=0, atol=1e-6)
+    assert 60.0 - freq[("derotated", 2e-3)].min() > 0.02  # the operation moves it
+
+
+def test_second_order_on_the_microgrid(freq):
+    second, first = _refs(freq)
+    agree = _max(second, first)
+    e = {key: _max(f, first if key[0] == "derotated" else second) for key, f in freq.items()}
+    print(
+        f"references agree to {agree * 1e3:.3g} mHz; derotated 2, 1 ms: "
+        f"{e[('derotated', 2e-3)] * 1e3:.4g}, {e[('derotated', 1e-3)] * 1e3:.4g} mHz; "
+        f"rotation 1, 0.5 ms: {e[('rotation', 1e-3)] * 1e3:.4g}, "
+        f"{e[('rotation', 5e-4)] * 1e3:.4g} mHz"
+    )
+    assert agree < 0.02 * e[("derotated", 1e-3)]
+    assert e[("derotated", 2e-3)] / e[("derotated", 1e-3)] > 3.4  # 4 for second order
+    assert 1.6 < e[("rotation", 1e-3)] / e[("rotation", 5e-4)] < 2.4  # 2 for first order
+    assert e[("derotated", 2e-3)] < e[("rotation", 5e-4)]
