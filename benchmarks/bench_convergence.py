@@ -5,13 +5,16 @@ Usage::
     PYTHONPATH=. python benchmarks/bench_convergence.py [--scenario FILE] [--stop 25]
         [--cases 2 1] [--steps 0.5 1 2 5 10] [--methods rotation derotated ...]
         [--orderings feedthrough jacobi] [--refs feedthrough:derotated:2 ...]
-        [--ref-step 0.05] [--substeps 0.1 0.25 0.5 1] [--substep-steps 0.5 1] [--grid 10]
+        [--ref-step 0.05] [--substeps 0.1 0.25 0.5 1] [--substep-steps 0.5 1] [--grid 0]
         [--tol 1] [--out DIR]
 
 For each case the scenario (default ``scenarios/single_event.toml``: TSW4 closes at 5 s,
 SSW1 opens at 15 s) runs with every coupling method (``--methods``) and ordering at every
-communication step h.  The COI frequency ``sup.f_coi`` (pu, times 60 Hz) is recorded on a
-common 10 ms grid (decimation = 10 ms / h, so every h samples the same instants).
+communication step h.  The COI frequency ``sup.f_coi`` (pu, times 60 Hz) is compared with
+the references at every communication point of the run (``--grid 0``, the default: every h
+must be a whole multiple of the reference step), or on a common grid (``--grid 10``: every
+10 ms, decimation = 10 ms / h, so every h samples the same instants; it can miss the peak
+of an error that lives a few milliseconds after an event).
 
 Methods (docs/convergence.md; ``orchestrator/cosim/extrapolation.py``), written
 ``METHOD[/INPUTS]``:
@@ -27,9 +30,13 @@ Methods (docs/convergence.md; ``orchestrator/cosim/extrapolation.py``), written
 ``pc``
     A predictor-corrector step with rollback by FMU state (``benchmarks/predictor_corrector.py``)
     on top of ``derotated``.  Python engine.
+``pc-events``
+    ``derotated``, with the predictor-corrector step only on the steps that start at an
+    event point (where the difference restarts).  Python engine.
 
 ``INPUTS`` (``+``-joined) chooses what is extrapolated: ``V`` (the DG voltages), ``omega``
-(the speeds into the Supervisor), ``dFR`` (the references into the DGs), ``I`` (the DG
+(the speeds into the Supervisor), ``dFR`` (the references into the DGs), ``dFRcont`` (the
+same without the restart at the Supervisor's sample instants, to measure it), ``I`` (the DG
 currents into the Network, which removes the Network's lag in the Jacobi ordering); the
 default is ``V`` for ``rotation`` and ``V+omega+dFR`` otherwise.
 
@@ -89,8 +96,8 @@ ROOT = Path(__file__).resolve().parents[1]
 F0 = 60.0  # Hz
 ORDERINGS = ("feedthrough", "jacobi")
 DG_KINDS = ("SynchronousGenerator", "InverterGenerator")
-METHODS = ("rotation", "difference", "derotated", "pc")
-INPUT_GROUPS = ("V", "omega", "dFR", "I")
+METHODS = ("rotation", "difference", "derotated", "pc", "pc-events")
+INPUT_GROUPS = ("V", "omega", "dFR", "dFRcont", "I")
 
 
 @dataclass(frozen=True)
@@ -125,9 +132,10 @@ def parse_candidate(spec: str) -> Candidate:
     if inputs:
         groups = frozenset(inputs.split("+"))
         bad = groups - set(INPUT_GROUPS)
-        if bad or "V" not in groups:
+        if bad or "V" not in groups or {"dFR", "dFRcont"} <= groups:
             raise ValueError(
-                f"inputs {inputs!r} of {spec!r}: '+'-joined groups of {INPUT_GROUPS}, with V"
+                f"inputs {inputs!r} of {spec!r}: '+'-joined groups of {INPUT_GROUPS}, with V "
+                "(and one of dFR, dFRcont)"
             )
     else:
         groups = frozenset({"V"} if method == "rotation" else {"V", "omega", "dFR"})
@@ -177,6 +185,8 @@ def extrapolated_inputs(system: builder.System, groups) -> list[ExtrapolatedInpu
             out.append(ExtrapolatedInput(c.dst, c.dst_var))
         elif "dFR" in groups and c.src == "sup" and c.dst_var == "dFR":
             out.append(ExtrapolatedInput(c.dst, c.dst_var, sample_period=t_s))
+        elif "dFRcont" in groups and c.src == "sup" and c.dst_var == "dFR":
+            out.append(ExtrapolatedInput(c.dst, c.dst_var))
         elif "I" in groups and c.dst == "net" and c.dst_var.startswith(("I_re[", "I_im[")):
             out.append(ExtrapolatedInput(c.dst, c.dst_var))
     return out
@@ -197,8 +207,9 @@ def make_master(system: builder.System, s: scenario.Scenario, cand: Candidate) -
     """
     if cand.method == "rotation":
         return builder.make_master(system, s)
-    cls = PredictorCorrector if cand.method == "pc" else Master
-    return cls(
+    pc = cand.method.startswith("pc")
+    extra = {"at_events_only": cand.method == "pc-events"} if pc else {}
+    return (PredictorCorrector if pc else Master)(
         system.components,
         system.connections,
         step=s.step,
@@ -208,8 +219,9 @@ def make_master(system: builder.System, s: scenario.Scenario, cand: Candidate) -
         signals=system.signals,
         rotating_inputs=builder.rotating_inputs(system),
         engine="python",
-        extrapolation="derotated" if cand.method == "pc" else cand.method,
+        extrapolation="derotated" if pc else cand.method,
         extrapolated_inputs=extrapolated_inputs(system, cand.inputs),
+        **extra,
     )
 
 
@@ -348,6 +360,7 @@ def run_one(
     engine: str | None = None,
     cand: Candidate | None = None,
     ffc_sets=None,
+    unit: float | None = None,
 ) -> Run:
     """Run the scenario at one step, ordering and method; the COI frequency on the grid.
 
@@ -358,7 +371,8 @@ def run_one(
     step : float
         Communication step h in seconds.
     grid : float
-        Sampling interval of the recorded frequency in seconds.
+        Sampling interval of the recorded frequency in seconds; 0: every communication
+        point.
     h_int : float, optional
         The DG FMUs' sub-step in seconds (default: the FMUs' own).
     engine : {"compiled", "python"}, optional
@@ -368,16 +382,22 @@ def run_one(
         The coupling method (default: ``rotation``).
     ffc_sets : optional
         The FFC design of the scenario (default: designed here, ``ffc.sets_for``).
+    unit : float, optional
+        The time unit of the sample numbers that index the result, in seconds (default:
+        ``grid``; required when ``grid`` is 0); h must be a whole multiple of it.
 
     Returns
     -------
     Run
     """
     cand = cand or parse_candidate("rotation")
+    unit = unit if unit is not None else grid
+    if not unit > 0:
+        raise ValueError("grid = 0 (every point) needs the unit of the sample numbers")
     s = scn.with_changes(
         step=step,
         ordering=ordering,
-        decimation=decimation_for(step, grid),
+        decimation=decimation_for(step, grid) if grid > 0 else 1,
         record=("sup.f_coi",),
         engine=engine or scn.engine,
     )
@@ -394,9 +414,9 @@ def run_one(
             f"case {scn.case}, {cand.name}, {ordering}, h = {step * 1e3:g} ms: {res.error}"
         )
     t = res.data.index.to_numpy()
-    k = np.rint(t / grid).astype(np.int64)
-    if np.max(np.abs(k * grid - t)) > 1e-6 * grid:
-        raise RuntimeError(f"h = {step} s: recorded times are off the {grid} s grid")
+    k = np.rint(t / unit).astype(np.int64)
+    if np.max(np.abs(k * unit - t)) > 1e-6 * unit:
+        raise RuntimeError(f"h = {step} s: recorded times are off the {unit} s grid")
     freq = pd.Series(res.data["sup.f_coi"].to_numpy() * F0, index=k)
     hi = h_int if h_int is not None else default_substep()
     return Run(
@@ -405,30 +425,38 @@ def run_one(
     )  # fmt: skip
 
 
-def errors(freq: pd.Series, ref: pd.Series, grid: float) -> tuple[float, float, float]:
+def errors(
+    freq: pd.Series, ref: pd.Series, unit: float, every: bool = True
+) -> tuple[float, float, float]:
     """Largest absolute difference, its time, and rms difference of two frequency records.
 
     Parameters
     ----------
     freq, ref : pandas.Series
-        Frequencies in Hz indexed by the grid sample number; the indexes must be equal.
-    grid : float
-        Sampling interval in seconds (to turn sample numbers into times).
+        Frequencies in Hz indexed by the sample number.
+    unit : float
+        The time unit of the sample numbers in seconds.
+    every : bool
+        Compare at every sample of ``freq`` (``ref`` must have them all); False: at the
+        samples they share (a reference run against the extrapolated reference).
 
     Returns
     -------
     max_err, t_max_err, rms_err : float
         In Hz, s and Hz.
     """
-    if not freq.index.equals(ref.index):
+    missing = freq.index.difference(ref.index)
+    if every and len(missing):
         raise RuntimeError(
-            f"{len(freq)} samples against {len(ref)} of the reference on a different grid"
+            f"{len(missing)} of {len(freq)} samples are not in the reference (first at "
+            f"t = {missing[0] * unit:g} s)"
         )
-    err = np.abs(freq.to_numpy() - ref.to_numpy())
+    freq = freq.loc[freq.index.intersection(ref.index)]
+    err = np.abs(freq.to_numpy() - ref.loc[freq.index].to_numpy())
     if not np.all(np.isfinite(err)):
         raise RuntimeError("non-finite frequency")
     j = int(np.argmax(err))
-    return float(err[j]), float(freq.index[j] * grid), float(np.sqrt(np.mean(err**2)))
+    return float(err[j]), float(freq.index[j] * unit), float(np.sqrt(np.mean(err**2)))
 
 
 def extrapolated(fine: pd.Series, coarse: pd.Series, order: int = 1) -> pd.Series:
@@ -437,7 +465,8 @@ def extrapolated(fine: pd.Series, coarse: pd.Series, order: int = 1) -> pd.Serie
     Parameters
     ----------
     fine, coarse : pandas.Series
-        The runs at h / 2 and h, on the same grid.
+        The runs at h / 2 and h; ``fine`` has every sample of ``coarse`` (the result has
+        those of ``coarse``).
     order : int
         p, the order of the runs' error in h.
 
@@ -445,10 +474,10 @@ def extrapolated(fine: pd.Series, coarse: pd.Series, order: int = 1) -> pd.Serie
     -------
     pandas.Series
     """
-    if not fine.index.equals(coarse.index):
+    if len(coarse.index.difference(fine.index)):
         raise RuntimeError("the two reference runs are on different grids")
     q = 2.0**order
-    return (q * fine - coarse) / (q - 1.0)
+    return (q * fine.loc[coarse.index] - coarse) / (q - 1.0)
 
 
 def judge(run: Run, refs: dict[Reference, pd.Series]) -> tuple[Reference, Reference | None]:
@@ -471,7 +500,7 @@ def judge(run: Run, refs: dict[Reference, pd.Series]) -> tuple[Reference, Refere
     return other, own
 
 
-def compare(run: Run, refs: dict[Reference, pd.Series], grid: float) -> None:
+def compare(run: Run, refs: dict[Reference, pd.Series], unit: float) -> None:
     """Fill in the run's errors: against an independent reference, and its own.
 
     Parameters
@@ -479,13 +508,14 @@ def compare(run: Run, refs: dict[Reference, pd.Series], grid: float) -> None:
     run : Run
     refs : dict of Reference to pandas.Series
         The extrapolated references.
-    grid : float
-        Sampling interval in seconds.
+    unit : float
+        The time unit of the sample numbers in seconds.
     """
     other, own = judge(run, refs)
-    run.max_err, run.t_max_err, run.rms_err = errors(run.freq, refs[other], grid)
+    every = run.role != "ref. run"
+    run.max_err, run.t_max_err, run.rms_err = errors(run.freq, refs[other], unit, every)
     run.ref = other.name
-    run.own_err = errors(run.freq, refs[own], grid)[0] if own is not None else math.nan
+    run.own_err = errors(run.freq, refs[own], unit, every)[0] if own is not None else math.nan
 
 
 def recommend(runs: list[Run], tol: float, attr: str = "max_err") -> float | None:
@@ -733,13 +763,21 @@ def main(argv: list[str] | None = None) -> int:
         default=[],
         help="steps h at which the DG sub-steps are studied, in ms",
     )
-    ap.add_argument("--grid", type=float, default=10.0, help="common sampling grid in ms (10)")
+    ap.add_argument(
+        "--grid",
+        type=float,
+        default=0.0,
+        help="common sampling grid in ms; 0 (the default): every communication point of each "
+        "run, compared with the references there",
+    )
     ap.add_argument("--tol", type=float, default=1.0, help="error criterion in mHz (1)")
     ap.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "single_event.toml")
     ap.add_argument("--out", type=Path, default=None, help="folder for the CSV and Markdown")
     args = ap.parse_args(argv)
 
     grid = args.grid * 1e-3
+    # the unit of the sample numbers: the grid, or the finer reference step (every point)
+    unit = grid if grid > 0 else args.ref_step * 1e-3 / 2
     tol = args.tol * 1e-3
     h_ref = args.ref_step * 1e-3
     steps = sorted({h * 1e-3 for h in args.steps})
@@ -758,7 +796,9 @@ def main(argv: list[str] | None = None) -> int:
         f"references: {', '.join(r.name for r in refs_spec)} (ordering:method:order), each "
         f"at h = {args.ref_step:g} and {args.ref_step / 2:g} ms, Richardson-extrapolated; "
         f"every run against the first reference of another ordering or method; "
-        f"sup.f_coi x {F0:g} Hz every {args.grid:g} ms; criterion {args.tol:g} mHz; DG "
+        f"sup.f_coi x {F0:g} Hz "
+        + (f"every {args.grid:g} ms" if grid > 0 else "at every communication point of a run")
+        + f"; criterion {args.tol:g} mHz; DG "
         f"sub-step h_int = {sub_default * 1e3:g} ms unless the row says otherwise; rotation "
         f"runs under test: {base.engine} engine, the other methods: python engine"
     )
@@ -786,7 +826,7 @@ def main(argv: list[str] | None = None) -> int:
                         t0 = time.perf_counter()
                         r = run_one(
                             scn, ref.ordering, h, grid, engine=args.ref_engine, cand=ref.cand,
-                            ffc_sets=sets,
+                            ffc_sets=sets, unit=unit,
                         )  # fmt: skip
                         r.role = "ref. run"
                         ref_runs[(ref, h)] = r
@@ -806,8 +846,8 @@ def main(argv: list[str] | None = None) -> int:
             for ref in refs_spec
         }
         r0, r1 = refs_spec[0], refs_spec[1]
-        agree, t_agree, rms_agree = errors(refs[r0], refs[r1], grid)
-        raw = errors(ref_runs[(r0, h_ref / 2)].freq, ref_runs[(r1, h_ref / 2)].freq, grid)[0]
+        agree, t_agree, rms_agree = errors(refs[r0], refs[r1], unit)
+        raw = errors(ref_runs[(r0, h_ref / 2)].freq, ref_runs[(r1, h_ref / 2)].freq, unit)[0]
         plan = [(c, o, h, None) for c in cands for o in args.orderings for h in steps]
         for h in sorted({x * 1e-3 for x in args.substep_steps}):
             for hi in sorted({x * 1e-3 for x in args.substeps}):
@@ -816,21 +856,21 @@ def main(argv: list[str] | None = None) -> int:
         runs = []
         for cand, ordering, h, hi in plan:
             try:
-                r = run_one(scn, ordering, h, grid, h_int=hi, cand=cand, ffc_sets=sets)
+                r = run_one(scn, ordering, h, grid, h_int=hi, cand=cand, ffc_sets=sets, unit=unit)
             except (RuntimeError, ValueError) as exc:
                 log(f"  case {case} {cand.name} {ordering} h = {h * 1e3:g} ms: {exc}")
                 lines.append(
                     f"case {case}: {cand.name}, {ordering}, h = {h * 1e3:g} ms failed: {exc}"
                 )
                 continue
-            compare(r, refs, grid)
+            compare(r, refs, unit)
             runs.append(r)
             log(
                 f"  case {case} {cand.name:>12s} {ordering:>11s} h = {h * 1e3:g} ms, h_int = "
                 f"{r.h_int * 1e3:g} ms: max {r.max_err * 1e3:.4g} mHz, {r.wall:.1f} s"
             )
         for r in ref_runs.values():
-            compare(r, refs, grid)
+            compare(r, refs, unit)
         lines.append(
             f"case {case}: the references {r0.name} and {r1.name} (each from "
             f"{args.ref_step:g} and {args.ref_step / 2:g} ms) differ by {agree * 1e3:.3g} mHz at "

@@ -32,11 +32,16 @@ from orchestrator.cosim import master as _m
 
 class PredictorCorrector(_m.Master):
     """:class:`~orchestrator.cosim.master.Master` with a predictor-corrector step (Python
-    engine, feedthrough ordering).  ``calls`` counts the FMI calls of the stepping loop."""
+    engine, feedthrough ordering).  ``calls`` counts the FMI calls of the stepping loop.
 
-    def __init__(self, *args, **kwargs):
+    ``at_events_only``: correct only the steps that start at an event point (where the
+    extrapolation's history restarts and the first step would hold the change); the other
+    steps are the master's own."""
+
+    def __init__(self, *args, at_events_only: bool = False, **kwargs):
         kwargs["engine"] = "python"
         super().__init__(*args, **kwargs)
+        self.at_events_only = bool(at_events_only)
         if self.ordering != "feedthrough":
             raise ValueError("the predictor-corrector step is written for the feedthrough ordering")
         self.calls = 0
@@ -70,11 +75,18 @@ class PredictorCorrector(_m.Master):
             bus = self.bus_view
             for k in range(len(grid) - 1):
                 t, t_next = grid[k], grid[k + 1]
+                epoch = self._epoch
                 self._evaluate(t, ev)
                 if recorded[k]:
                     times[rec], rows[rec] = t, bus[self.record_idx]
                     rec += 1
                 h = t_next - t
+                if self.at_events_only and self._epoch == epoch:
+                    for u in units:
+                        u.check(u._do_step(u.c, t, h, 1), "fmi2DoStep", t)
+                    self.calls += per_eval + len(units)
+                    k_done = k + 1
+                    continue
                 at_k = bus.copy()
                 for u, s in zip(units, saved, strict=True):
                     u.check(u.raw["fmi2GetFMUstate"](u.c, ctypes.byref(s)), "fmi2GetFMUstate", t)

@@ -33,6 +33,14 @@ mode and Intermediate Update, and the three Jacobi record points (``docs/ssp-run
 Both make the same FMI calls with the same values in the same order, so their results
 agree to the last bit (``tests/cosim/test_engines.py``).  The data types live in
 :mod:`orchestrator.cosim.system` and are re-exported here.
+
+Input extrapolation (:mod:`orchestrator.cosim.extrapolation`): after the inputs of a
+communication point are set, the master sends the derivative of every rotating and
+extrapolated input (``fmi2SetRealInputDerivatives``), so the units move these inputs on a
+straight line within the step.  ``extrapolation="rotation"`` (the default, both engines)
+turns the phasors at their rate; ``"difference"`` and ``"derotated"`` (the Python engine)
+take the change since the last communication point, restarted at every event point, and
+make the coupling second order in h in the feedthrough ordering (docs/convergence.md).
 """
 
 from __future__ import annotations
@@ -281,8 +289,8 @@ class Master:
         How the rotating (and extrapolated) inputs move within a step
         (:mod:`orchestrator.cosim.extrapolation`): ``"rotation"`` (the default) turns each
         phasor at its rate; ``"difference"`` and ``"derotated"`` add the change since the
-        last communication point, restarted at every event point (second order in h;
-        Python engine only for now).
+        last communication point, restarted at every event point (second order in h; the
+        Python engine: the compiled engine refuses them).
     extrapolated_inputs : sequence of ExtrapolatedInput, optional
         Scalar inputs extrapolated from their last two communication points (with
         ``"difference"`` or ``"derotated"``).
