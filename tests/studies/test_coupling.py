@@ -5,7 +5,8 @@ Case 1 (FFC) of the single-event study with TSW4's closing moved to t_op = 0.2 s
 transient (where the full study's largest errors are).  The method under test is
 ``"derotated"`` (Python engine) with the DG voltages, the SG speeds into the Supervisor and
 the Supervisor's references into the DGs extrapolated (``extrapolated_inputs`` of
-``benchmarks/bench_convergence.py``, the study's own choice of inputs).
+``benchmarks/bench_convergence.py``, the study's own choice of inputs).  The COI frequency
+is compared with the references at every communication point of each run.
 
 References, each independent of the other: ``"derotated"`` at 0.1 and 0.05 ms with the
 second-order Richardson extrapolation ``(4 f(h/2) - f(h)) / 3``, and today's ``"rotation"``
@@ -13,7 +14,8 @@ at the same steps (compiled engine) with the first-order one ``2 f(h/2) - f(h)``
 
 Checked: flat before the operation; the two references agree far below the errors under
 test; the method's error falls by about 4 when h halves (2 -> 1 ms), the rotation's by
-about 2 (1 -> 0.5 ms); and at 2 ms the method is more accurate than the rotation at 0.5 ms.
+about 2 (1 -> 0.5 ms); at 1 ms the method has less than half the rotation's error at
+0.5 ms, and at 2 ms it meets the 1 mHz criterion.
 """
 
 from __future__ import annotations
@@ -33,9 +35,9 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 import bench_convergence as bench  # noqa: E402
 
-GRID = 0.01  # s
 T_OP, STOP = 0.2, 0.5
 REF_STEPS = (1e-4, 5e-5)
+UNIT = REF_STEPS[1]  # s: the sample numbers count the finer reference step
 
 
 @pytest.fixture(scope="module")
@@ -50,12 +52,15 @@ def freq() -> dict[tuple[str, float], pd.Series]:
     out = {}
     for method, h in plan:
         cand = bench.parse_candidate(method)
-        out[(method, h)] = bench.run_one(scn, "feedthrough", h, GRID, cand=cand, ffc_sets=sets).freq
+        # every communication point of each run (grid 0)
+        r = bench.run_one(scn, "feedthrough", h, 0.0, cand=cand, ffc_sets=sets, unit=UNIT)
+        out[(method, h)] = r.freq
     return out
 
 
 def _max(a: pd.Series, b: pd.Series) -> float:
-    return float(np.max(np.abs(a.to_numpy() - b.to_numpy())))
+    """Largest |a - b| at the samples of a (b has all of them)."""
+    return bench.errors(a, b, UNIT)[0]
 
 
 def _refs(freq) -> tuple[pd.Series, pd.Series]:
@@ -65,16 +70,19 @@ def _refs(freq) -> tuple[pd.Series, pd.Series]:
 
 
 def test_flat_before_the_operation(freq):
-    before = freq[("derotated", 2e-3)].index < round(T_OP / GRID)
-    for (_, _), f in freq.items():
-        np.testing.assert_allclose(f.to_numpy()[before], 60.0, rtol=0, atol=1e-6)
+    for f in freq.values():
+        np.testing.assert_allclose(f[f.index < round(T_OP / UNIT)], 60.0, rtol=0, atol=1e-6)
     assert 60.0 - freq[("derotated", 2e-3)].min() > 0.02  # the operation moves it
 
 
 def test_second_order_on_the_microgrid(freq):
     second, first = _refs(freq)
     agree = _max(second, first)
-    e = {key: _max(f, first if key[0] == "derotated" else second) for key, f in freq.items()}
+    e = {
+        (m, h): _max(f, first if m == "derotated" else second)
+        for (m, h), f in freq.items()
+        if h not in REF_STEPS
+    }
     print(
         f"references agree to {agree * 1e3:.3g} mHz; derotated 2, 1 ms: "
         f"{e[('derotated', 2e-3)] * 1e3:.4g}, {e[('derotated', 1e-3)] * 1e3:.4g} mHz; "
@@ -84,4 +92,5 @@ def test_second_order_on_the_microgrid(freq):
     assert agree < 0.02 * e[("derotated", 1e-3)]
     assert e[("derotated", 2e-3)] / e[("derotated", 1e-3)] > 3.4  # 4 for second order
     assert 1.6 < e[("rotation", 1e-3)] / e[("rotation", 5e-4)] < 2.4  # 2 for first order
-    assert e[("derotated", 2e-3)] < e[("rotation", 5e-4)]
+    assert e[("derotated", 1e-3)] < 0.5 * e[("rotation", 5e-4)]
+    assert e[("derotated", 2e-3)] < 1e-3  # the 1 mHz criterion at 2 ms
