@@ -33,6 +33,10 @@ Methods (docs/convergence.md; ``orchestrator/cosim/extrapolation.py``), written
 ``pc-events``
     ``derotated``, with the predictor-corrector step only on the steps that start at an
     event point (where the difference restarts).  Python engine.
+``outder``
+    ``derotated``, with the derivative of every ``dFR`` taken from the Supervisor itself
+    (what its output derivatives would give, emulated by a 1 us probe step with rollback,
+    ``benchmarks/predictor_corrector.py``): a measurement for a unit change.  Python engine.
 
 ``INPUTS`` (``+``-joined) chooses what is extrapolated: ``V`` (the DG voltages), ``omega``
 (the speeds into the Supervisor), ``dFR`` (the references into the DGs), ``dFRcont`` (the
@@ -90,13 +94,13 @@ from orchestrator.cosim.master import ExtrapolatedInput, Master
 from orchestrator.microgrid import builder, scenario
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from predictor_corrector import PredictorCorrector  # noqa: E402
+from predictor_corrector import OutputDerivatives, PredictorCorrector  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 F0 = 60.0  # Hz
 ORDERINGS = ("feedthrough", "jacobi")
 DG_KINDS = ("SynchronousGenerator", "InverterGenerator")
-METHODS = ("rotation", "difference", "derotated", "pc", "pc-events")
+METHODS = ("rotation", "difference", "derotated", "pc", "pc-events", "outder")
 INPUT_GROUPS = ("V", "omega", "dFR", "dFRcont", "I")
 
 
@@ -209,7 +213,17 @@ def make_master(system: builder.System, s: scenario.Scenario, cand: Candidate) -
         return builder.make_master(system, s)
     pc = cand.method.startswith("pc")
     extra = {"at_events_only": cand.method == "pc-events"} if pc else {}
-    return (PredictorCorrector if pc else Master)(
+    cls = PredictorCorrector if pc else Master
+    if cand.method == "outder":
+        cls = OutputDerivatives
+        feeds = {(c.dst, c.dst_var): c.src_var for c in system.connections if c.src == "sup"}
+        extra = {
+            "source_unit": "sup",
+            "sources": {(x.component, x.variable): feeds[(x.component, x.variable)]
+                        for x in extrapolated_inputs(system, cand.inputs)
+                        if x.variable == "dFR"},
+        }  # fmt: skip
+    return cls(
         system.components,
         system.connections,
         step=s.step,
@@ -219,7 +233,7 @@ def make_master(system: builder.System, s: scenario.Scenario, cand: Candidate) -
         signals=system.signals,
         rotating_inputs=builder.rotating_inputs(system),
         engine="python",
-        extrapolation="derotated" if pc else cand.method,
+        extrapolation="derotated" if pc or cand.method == "outder" else cand.method,
         extrapolated_inputs=extrapolated_inputs(system, cand.inputs),
         **extra,
     )
@@ -240,6 +254,8 @@ def calls_per_step(m: Master, steps: int) -> float:
     """
     if isinstance(m, PredictorCorrector):
         return m.calls / max(steps, 1)
+    if isinstance(m, OutputDerivatives):
+        return m.calls_per_step
     plan = m.plan_text().splitlines()
     return sum(1 for x in plan if x != "events") + len(m.components)  # + one doStep each
 

@@ -121,3 +121,55 @@ class PredictorCorrector(_m.Master):
             self.units.clear()
         data = pd.DataFrame(rows[:rec], index=pd.Index(times[:rec], name="time"), columns=cols)
         return _m.Result(data, error, k_done, time.perf_counter() - wall, dict(self.notes))
+
+
+class OutputDerivatives(_m.Master):
+    """:class:`~orchestrator.cosim.master.Master` (Python engine) whose extrapolated inputs
+    fed by the outputs ``sources`` of one unit take their derivative from that unit instead
+    of the history: what ``fmi2GetRealOutputDerivatives`` (``maxOutputDerivativeOrder = 1``)
+    would give, emulated by a probe step of ``eps`` seconds from the communication point
+    with rollback by FMU state.  A measurement of what output derivatives would bring, not
+    a method (the probe costs a state copy, a step and a restore per point)."""
+
+    def __init__(self, *args, source_unit: str, sources: dict, eps: float = 1e-6, **kwargs):
+        # sources: {(component, input): output of source_unit}
+        kwargs["engine"] = "python"
+        super().__init__(*args, **kwargs)
+        self.source_unit, self.sources, self.eps = source_unit, dict(sources), float(eps)
+
+    def _build(self) -> None:
+        super()._build()
+        k = next(i for i, a in enumerate(self.plan) if isinstance(a, _m._Extrapolate))
+        ext = self.plan[k]
+        n_pair = 2 * len(self.rotating_inputs)
+        pos, names = [], []
+        for m, x in enumerate(self.extrapolated_inputs):
+            if (x.component, x.variable) in self.sources:
+                pos.append(n_pair + m)
+                names.append(self.sources[(x.component, x.variable)])
+        unit = self.units[self.source_unit]
+        n = len(names)
+        refs = (ctypes.c_uint * n)(*[unit.var(v).valueReference for v in names])
+        y0, y1 = (ctypes.c_double * n)(), (ctypes.c_double * n)()
+        state = ctypes.c_void_p()
+        pos = np.array(pos, dtype=np.intp)
+        eps = self.eps
+
+        def probe(t: float) -> None:
+            du = ext.ex.step(t, ext.values, ext.epoch()).du.copy()
+            if t == self._start_time:  # initialization mode (no steps); at rest anyway
+                ext.send(du, t)
+                return
+            get = unit._get_real
+            unit.check(get(unit.c, refs, n, y0), "fmi2GetReal", t)
+            unit.check(unit.raw["fmi2GetFMUstate"](unit.c, ctypes.byref(state)), "get", t)
+            unit.check(unit._do_step(unit.c, t, eps, 1), "fmi2DoStep (probe)", t)
+            unit.check(get(unit.c, refs, n, y1), "fmi2GetReal", t)
+            unit.check(unit.raw["fmi2SetFMUstate"](unit.c, state), "set", t)
+            du[pos] = (np.frombuffer(y1) - np.frombuffer(y0)) / eps
+            ext.send(du, t)
+
+        self.plan[k] = probe
+        # FMI calls per step: the plan's, the probe's five and one doStep per unit
+        reads = sum(1 for a in self.plan if isinstance(a, (_m._Get, _m._Set)))
+        self.calls_per_step = reads + len(ext.calls) + 5 + len(self.units)
