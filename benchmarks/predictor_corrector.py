@@ -66,7 +66,7 @@ class PredictorCorrector(_m.Master):
             for _ in range(2):
                 self._evaluate(start_time)
             for u in self.units.values():
-                u.check(u.raw["fmi2ExitInitializationMode"](u.c), "fmi2ExitInitializationMode", 0)
+                u.exit_initialization(start_time)
             units = list(self.units.values())
             saved = [ctypes.c_void_p() for _ in units]
             reads = [a for a in self.plan if isinstance(a, (_m._Get, _m._Set))]
@@ -149,7 +149,7 @@ class OutputDerivatives(_m.Master):
                 names.append(self.sources[(x.component, x.variable)])
         unit = self.units[self.source_unit]
         n = len(names)
-        refs = (ctypes.c_uint * n)(*[unit.var(v).valueReference for v in names])
+        refs = (ctypes.c_uint * n)(*[unit.element(v).vr for v in names])
         y0, y1 = (ctypes.c_double * n)(), (ctypes.c_double * n)()
         state = ctypes.c_void_p()
         pos = np.array(pos, dtype=np.intp)

@@ -557,8 +557,7 @@ class Master:
             el = self.units[x.component].element(x.variable)
             if el.causality != "input" or el.variability != "continuous" or el.kind != "Real":
                 raise ValueError(
-                    f"extrapolated input {x.component}.{x.variable} is not a continuous "
-                    "Real input"
+                    f"extrapolated input {x.component}.{x.variable} is not a continuous Real input"
                 )
             # the scalars follow the pairs in the line
             groups.setdefault(x.component, []).append((x.variable, 2 * len(pairs) + len(scalars)))
