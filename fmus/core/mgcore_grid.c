@@ -146,7 +146,7 @@ double core_next_point(mgc_system *s, int peek) {
  * (fixed events first at equal times), then the values an importer set */
 int core_apply_due(mgc_system *s, double t) {
     double lim = t + 1e-9 * core_max(1.0, core_abs(t));
-    int i;
+    int i, applied = s->nfw > 0;
     if (s->schedule) {
         for (;;) {
             int fix = s->fe < s->nev && s->ev[s->fe].time <= lim;
@@ -158,6 +158,7 @@ int core_apply_due(mgc_system *s, double t) {
                 del = d->arrival <= lim;
             }
             if (fix && del) fix = s->ev[s->fe].time <= d->arrival;
+            if (fix || del) applied = 1;
             if (fix) {
                 if (core_apply_setop(s, &s->ev[s->fe++])) return -1;
             } else if (del) {
@@ -170,6 +171,8 @@ int core_apply_due(mgc_system *s, double t) {
             }
         }
     }
+    /* a discontinuity: the input extrapolation restarts (mgcore_extrap.c) */
+    if (applied) s->epoch++;
     for (i = 0; i < s->nfw; i++) {
         int rc = core_apply_setop(s, &s->fw[i]);
         if (rc) {

@@ -217,6 +217,22 @@ typedef struct {
     double omega_b;
 } Rotation;
 
+/* an extrapolated scalar input (extrapolate UNIT VAR PERIOD); period 0: not sampled */
+typedef struct {
+    int unit, var;
+    double period;
+} Extrapolated;
+
+/* the extrapolation methods (orchestrator.cosim.extrapolation.METHODS) */
+enum { X_ROTATION, X_DIFFERENCE, X_DEROTATED };
+
+/* the values of one communication point an extrapolation differences (A_DER) */
+typedef struct {
+    int set, epoch;
+    double t;
+    double *u, *rate, *j; /* n inputs, npair rates, n - 2 npair sample indices */
+} History;
+
 enum { A_GET, A_SET, A_DER };
 enum { S_BUS, S_LINE, S_SIGNAL };
 
@@ -231,9 +247,14 @@ typedef struct {
     int *src_kind; /* A_SET */
     int *src;
     double *buf;
-    int rate, re, im; /* A_DER: bus slots */
-    double omega_b;
-    double t_k, u[2], du[2]; /* A_DER: the extrapolation from t_k (core_extrapolation) */
+    /* A_DER: one unit's extrapolated inputs, its npair phasor pairs (re, im) first, then
+     * its n - 2 npair scalars; the line u + du (t - t_k) from t_k (core_extrapolation) */
+    int npair;
+    fmi2Integer *order;       /* 1 for each input */
+    int *xsrc, *xrate;        /* bus slots: of each input, of each pair's rate */
+    double *xomega, *xperiod; /* omega_b of each pair, sampling period of each scalar */
+    double t_k, *u, *du;
+    History last, prev; /* the latest point and the one before it */
     char *label;
 } Action;
 
@@ -281,6 +302,10 @@ struct mgc_system {
     int nsignals, capsignals;
     Rotation *rots;
     int nrots, caprots;
+    Extrapolated *xins;
+    int nxins, capxins;
+    int xmethod;           /* X_ROTATION, ... */
+    int epoch, read_epoch; /* event points applied; their number the values read show */
     int *rec_unit, *rec_var;
     int nrec, caprec, caprec2;
     SetOp *ev;
@@ -450,12 +475,15 @@ const char *core_call_name(const Unit *u, int set, int type);
 
 /* ------------------------------------------- input extrapolation (mgcore_extrap.c) */
 
-/* (u_k, du_k) of the rotating input of action a (A_DER) at the present point t_k, from the
- * values just read: what an FMI 2.0 unit gets through fmi2SetRealInputDerivatives */
+/* (u_k, du_k) of the extrapolated inputs of action a (A_DER) at the present point t_k, from
+ * the values just read and those of the point before it (kept in the action): what an FMI
+ * 2.0 unit gets through fmi2SetRealInputDerivatives */
 void core_extrapolation(const mgc_system *s, Action *a);
-/* the input at t inside the step from t_k: u_k + du_k (t - t_k) (FMI 3.0 Intermediate
- * Update) */
-void core_extrapolate(const Action *a, double t, double v[2]);
+/* the inputs at t inside the step from t_k: v[i] = u_k + du_k (t - t_k), i < a->n (FMI 3.0
+ * Intermediate Update) */
+void core_extrapolate(const Action *a, double t, double *v);
+/* forget the history of every A_DER action (a new run) */
+void core_extrapolation_reset(mgc_system *s);
 
 /* a call the unit's FMI state does not allow returns from the calling function */
 #define ALLOWED(s, u, call, name)                                                              \

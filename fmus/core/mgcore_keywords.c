@@ -556,6 +556,55 @@ static int rotate_line(P *p) {
     return 0;
 }
 
+/* extrapolation rotation|difference|derotated: the method of the input extrapolation */
+static int extrapolation_line(P *p) {
+    static const char *const names[] = {"rotation", "difference", "derotated"};
+    int k = lookup(p->l->tok[1], names, 3);
+    if (k < 0)
+        return perr(p, "extrapolation = '%s' must be rotation, difference or derotated",
+                    p->l->tok[1]);
+    p->s->xmethod = k; /* X_ROTATION, X_DIFFERENCE, X_DEROTATED */
+    return 0;
+}
+
+/* extrapolate UNIT VAR PERIOD: a scalar input extrapolated from its last two points; PERIOD
+ * > 0 is its source's sampling period (0: continuous between events) */
+static int extrapolate_line(P *p) {
+    mgc_system *s = p->s;
+    Extrapolated *x;
+    const Var *v;
+    Unit *un;
+    int i;
+    if (GROW(s->xins, s->nxins, s->capxins)) return perr(p, "out of memory");
+    x = &s->xins[s->nxins];
+    memset(x, 0, sizeof *x);
+    if (unit_tok(p, 1, "extrapolated input: ", &x->unit) || var_tok(p, x->unit, 2, &x->var))
+        return -1;
+    if (fnum(p, 3, "sample period", &x->period)) return -1;
+    un = &s->units[x->unit];
+    v = &un->vars[x->var];
+    if (x->period < 0.0)
+        return perr(p, "extrapolated input %s.%s: sample period = %s must be >= 0 (0: not "
+                    "sampled)", un->name, v->name, p->l->tok[3]);
+    if (v->type != T_REAL || v->causality != C_INPUT)
+        return perr(p, "extrapolated input %s.%s: must be a Real input", un->name, v->name);
+    for (i = 0; i < s->nxins; i++)
+        if (s->xins[i].unit == x->unit && s->xins[i].var == x->var)
+            return perr(p, "extrapolated input %s.%s is extrapolated twice", un->name, v->name);
+    for (i = 0; i < s->nrots; i++)
+        if (s->rots[i].unit == x->unit && (s->rots[i].re == x->var || s->rots[i].im == x->var))
+            return perr(p, "extrapolated input %s.%s is also a rotating input", un->name,
+                        v->name);
+    if (un->version == 3 && !un->provides_iu)
+        return perr(p, "extrapolated input %s.%s: an FMI 3.0 unit takes it through "
+                    "Intermediate Update (providesIntermediateUpdate and the input's "
+                    "intermediateUpdate=\"true\"), which this unit does not declare",
+                    un->name, v->name);
+    un->wants_iu = 1;
+    s->nxins++;
+    return 0;
+}
+
 /* record UNIT VAR */
 static int record_line(P *p) {
     mgc_system *s = p->s;
@@ -753,6 +802,8 @@ static const struct {
     {"connect", 6, 7, 6, connect_line},
     {"signal", 4, 4, 4, signal_line},
     {"rotate", 6, 6, 6, rotate_line},
+    {"extrapolation", 1, 1, 1, extrapolation_line},
+    {"extrapolate", 3, 3, 3, extrapolate_line},
     {"record", 2, 2, 2, record_line},
     {"event", 6, MANY, 6, event_line},
     {"delivery", 4, 4, 4, delivery_line},

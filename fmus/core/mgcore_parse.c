@@ -245,6 +245,7 @@ void core_free_system(mgc_system *s) {
     free(s->conns);
     free(s->signals);
     free(s->rots);
+    free(s->xins);
     free(s->rec_unit);
     free(s->rec_var);
     free(s->times);

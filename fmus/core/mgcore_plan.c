@@ -20,6 +20,19 @@ void core_free_plan(mgc_system *s) {
         free(a->src);
         free(a->buf);
         free(a->label);
+        free(a->order);
+        free(a->xsrc);
+        free(a->xrate);
+        free(a->xomega);
+        free(a->xperiod);
+        free(a->u);
+        free(a->du);
+        free(a->last.u);
+        free(a->last.rate);
+        free(a->last.j);
+        free(a->prev.u);
+        free(a->prev.rate);
+        free(a->prev.j);
         core_calls_free(&a->calls);
     }
     for (i = 0; i < s->nunits; i++) {
@@ -553,48 +566,128 @@ done:
     return rc;
 }
 
-/* the derivatives of rotating phasor inputs, from the values just read (an FMI 3.0 unit
- * keeps them for its Intermediate Update, in which the action's calls set re, im) */
-static int plan_derivatives(mgc_system *s, Build *b) {
-    int i, j;
+/* the bus slot that feeds input var of unit u through a zero-delay connection, or -1 */
+static int feed_slot(mgc_system *s, Build *b, int u, int var) {
+    int j;
+    for (j = 0; j < s->nconns; j++) {
+        const Conn *c = &s->conns[j];
+        if (c->line < 0 && c->dst_unit == u && c->dst_var == var)
+            return slot(b, c->src_unit, c->src_var);
+    }
+    return -1;
+}
+
+/* one unit's extrapolated inputs as one A_DER action: its rotating pairs, then its scalars
+ * (orchestrator.cosim.master._Extrapolate groups them the same way) */
+static int plan_unit_derivatives(mgc_system *s, Build *b, int u) {
+    Unit *un = &s->units[u];
+    int i, k = 0, npair = 0, nsc = 0, n, *vars;
+    Action *a;
+    for (i = 0; i < s->nrots; i++) npair += s->rots[i].unit == u;
+    for (i = 0; i < s->nxins; i++) nsc += s->xins[i].unit == u;
+    n = 2 * npair + nsc;
+    new_action(s, &a);
+    a->kind = A_DER;
+    a->unit = u;
+    a->n = n;
+    a->npair = npair;
+    a->vr = malloc((size_t)n * sizeof(fmi2ValueReference));
+    vars = malloc((size_t)n * sizeof(int));
+    a->xsrc = malloc((size_t)n * sizeof(int));
+    a->xrate = malloc(((size_t)npair + 1) * sizeof(int));
+    a->xomega = malloc(((size_t)npair + 1) * sizeof(double));
+    a->xperiod = malloc(((size_t)nsc + 1) * sizeof(double));
+    a->u = calloc((size_t)n, sizeof(double));
+    a->du = calloc((size_t)n, sizeof(double));
+    a->buf = calloc((size_t)n, sizeof(double));
+    a->order = malloc((size_t)n * sizeof(fmi2Integer));
+    a->last.u = calloc((size_t)n, sizeof(double));
+    a->prev.u = calloc((size_t)n, sizeof(double));
+    a->last.rate = calloc((size_t)npair + 1, sizeof(double));
+    a->prev.rate = calloc((size_t)npair + 1, sizeof(double));
+    a->last.j = calloc((size_t)nsc + 1, sizeof(double));
+    a->prev.j = calloc((size_t)nsc + 1, sizeof(double));
+    if (!a->vr || !vars || !a->xsrc || !a->xrate || !a->xomega || !a->xperiod || !a->u ||
+        !a->du || !a->buf || !a->order || !a->last.u || !a->prev.u || !a->last.rate || !a->prev.rate ||
+        !a->last.j || !a->prev.j) {
+        free(vars);
+        return oom(s);
+    }
     for (i = 0; i < s->nrots; i++) {
         const Rotation *r = &s->rots[i];
-        Unit *un = &s->units[r->unit];
-        int re = -1, im = -1, vars[2];
-        Action *a;
-        for (j = 0; j < s->nconns; j++) {
-            const Conn *c = &s->conns[j];
-            if (c->line >= 0 || c->dst_unit != r->unit) continue;
-            if (c->dst_var == r->re) re = slot(b, c->src_unit, c->src_var);
-            if (c->dst_var == r->im) im = slot(b, c->src_unit, c->src_var);
-        }
-        if (re < 0 || im < 0)
+        if (r->unit != u) continue;
+        a->xsrc[k] = feed_slot(s, b, u, r->re);
+        a->xsrc[k + 1] = feed_slot(s, b, u, r->im);
+        if (a->xsrc[k] < 0 || a->xsrc[k + 1] < 0) {
+            free(vars);
             return core_invalid(s, "rotating input %s.%s/%s must be fed by zero-delay connections",
                                 un->name, un->vars[r->re].name, un->vars[r->im].name);
-        new_action(s, &a);
-        a->kind = A_DER;
-        a->unit = r->unit;
-        a->n = 2;
-        a->vr = malloc(2 * sizeof(fmi2ValueReference));
-        vars[0] = r->re;
-        vars[1] = r->im;
-        a->label = core_names_label("fmi2SetRealInputDerivatives", un, vars, 2);
-        a->buf = calloc(2, sizeof(double));
-        if (!a->vr || !a->label || !a->buf) return oom(s);
-        a->vr[0] = un->vars[r->re].vr;
-        a->vr[1] = un->vars[r->im].vr;
-        a->rate = slot(b, r->rate_unit, r->rate_var);
-        a->re = re;
-        a->im = im;
-        a->omega_b = r->omega_b;
-        if (un->version == 3) {
-            int *d = realloc(un->ders, ((size_t)un->nders + 1) * sizeof(int));
-            if (!d) return oom(s);
-            un->ders = d;
-            un->ders[un->nders++] = s->nplan - 1;
-            if (core_calls_build(s, r->unit, vars, 2, 1, &a->calls)) return -1;
+        }
+        vars[k] = r->re;
+        vars[k + 1] = r->im;
+        a->xrate[k / 2] = slot(b, r->rate_unit, r->rate_var);
+        a->xomega[k / 2] = r->omega_b;
+        k += 2;
+    }
+    for (i = 0; i < s->nxins; i++) {
+        const Extrapolated *x = &s->xins[i];
+        if (x->unit != u) continue;
+        a->xsrc[k] = feed_slot(s, b, u, x->var);
+        if (a->xsrc[k] < 0) {
+            free(vars);
+            return core_invalid(s, "extrapolated input %s.%s must be fed by zero-delay connections",
+                                un->name, un->vars[x->var].name);
+        }
+        vars[k] = x->var;
+        a->xperiod[k - 2 * npair] = x->period;
+        k++;
+    }
+    for (i = 0; i < n; i++) {
+        a->vr[i] = un->vars[vars[i]].vr;
+        a->order[i] = 1;
+    }
+    a->label = core_names_label("fmi2SetRealInputDerivatives", un, vars, n);
+    if (!a->label) {
+        free(vars);
+        return oom(s);
+    }
+    if (un->version == 3) {
+        int *d = realloc(un->ders, ((size_t)un->nders + 1) * sizeof(int));
+        if (!d) {
+            free(vars);
+            return oom(s);
+        }
+        un->ders = d;
+        un->ders[un->nders++] = s->nplan - 1;
+        if (core_calls_build(s, u, vars, n, 1, &a->calls)) {
+            free(vars);
+            return -1;
         }
     }
+    free(vars);
+    return 0;
+}
+
+/* the derivatives of the extrapolated inputs, from the values just read, one action per unit
+ * in order of first appearance among the rotating inputs, then the scalars (an FMI 3.0 unit
+ * keeps them for its Intermediate Update, in which the action's calls set the inputs) */
+static int plan_derivatives(mgc_system *s, Build *b) {
+    int k, u, *done;
+    if (s->xmethod == X_ROTATION && s->nxins)
+        return core_invalid(s, "extrapolated inputs need extrapolation difference or derotated "
+                            "(rotation extrapolates rotating inputs only)");
+    done = calloc((size_t)s->nunits + 1, sizeof(int));
+    if (!done) return oom(s);
+    for (k = 0; k < s->nrots + s->nxins; k++) {
+        u = k < s->nrots ? s->rots[k].unit : s->xins[k - s->nrots].unit;
+        if (done[u]) continue;
+        done[u] = 1;
+        if (plan_unit_derivatives(s, b, u)) {
+            free(done);
+            return -1;
+        }
+    }
+    free(done);
     return 0;
 }
 
@@ -603,7 +696,7 @@ static int plan_derivatives(mgc_system *s, Build *b) {
 static int plan_alloc(mgc_system *s, Build *b) {
     int u, nact = 0;
     for (u = 0; u < s->nunits; u++) nact += 2 * b->nrd[u] + 2;
-    nact += s->nrots + 1;
+    nact += s->nrots + s->nxins + 1;
     s->plan = calloc((size_t)nact, sizeof(Action));
     b->ready = malloc(((size_t)s->nslots + 1) * sizeof(int));
     b->run = malloc(((size_t)s->nslots + 1) * sizeof(int));

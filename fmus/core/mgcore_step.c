@@ -51,11 +51,11 @@ static int act(mgc_system *s, Action *a) {
             return -1;
         }
     } else {
-        static const fmi2Integer order[2] = {1, 1};
         core_extrapolation(s, a);
         if (un->version == 3) return 0; /* set in the unit's Intermediate Update */
         ALLOWED(s, a->unit, UC_DER, a->label);
-        TIMED(s, un, K_DER, st, un->set_derivatives(un->c, a->vr, 2, order, a->du));
+        TIMED(s, un, K_DER, st,
+              un->set_derivatives(un->c, a->vr, (size_t)a->n, a->order, a->du));
         CHECK(s, a->unit, st, a->label);
     }
     return 0;
@@ -64,10 +64,14 @@ static int act(mgc_system *s, Action *a) {
 /* the present point: the calls before the plan's split (Jacobi: the reads of the link
  * sources), the events due, the other calls */
 static int evaluate(mgc_system *s, int events) {
-    int i;
+    int i, before;
     for (i = 0; i < s->split; i++)
         if (act(s, &s->plan[i])) return -1;
+    before = s->epoch;
     if (events && core_apply_due(s, s->t)) return -1;
+    /* the values the extrapolation differences show this point's events in the feedthrough
+     * ordering (the link sources are read after them), not in Jacobi */
+    s->read_epoch = s->jacobi ? before : s->epoch;
     for (i = s->split; i < s->nplan; i++)
         if (act(s, &s->plan[i])) return -1;
     return 0;
@@ -83,6 +87,7 @@ void core_reset_run(mgc_system *s) {
     for (i = 0; i < s->nsignals; i++) s->signals[i].cursor = 0;
     s->nrows = 0;
     s->err_set = 0;
+    core_extrapolation_reset(s);
     core_grid_reset(s);
     core_next_point(s, 0); /* the first point is t0 itself */
 }

@@ -388,7 +388,7 @@ void core_free_setop(SetOp *op) {
 }
 
 /* The Intermediate Update of an FMI 3.0 unit inside its fmi3DoStep from t_k: each of its
- * rotating inputs set to u_k + du_k (t - t_k) in one fmi3SetFloat64; nothing else is set or
+ * extrapolated inputs set to u_k + du_k (t - t_k) in one fmi3SetFloat64; nothing else is set or
  * read, and no early return is requested (docs/ssp-run.md).  A failed set is the run's
  * failure (at t); the unit is then in error and is not called back into again. */
 void core_intermediate_update(fmi3InstanceEnvironment env, fmi3Float64 t,
@@ -410,10 +410,9 @@ void core_intermediate_update(fmi3InstanceEnvironment env, fmi3Float64 t,
     un->state = U_INTERMEDIATE;
     for (i = 0; i < un->nders; i++) {
         Action *a = &s->plan[un->ders[i]];
-        double v[2];
-        core_extrapolate(a, t, v);
+        core_extrapolate(a, t, a->buf);
         /* not timed: the time is inside the fmi3DoStep that calls back */
-        if (core_calls_set(s, u, &a->calls, v, -1, t)) break;
+        if (core_calls_set(s, u, &a->calls, a->buf, -1, t)) break;
     }
     if (un->state == U_INTERMEDIATE) un->state = U_STEP;
 }

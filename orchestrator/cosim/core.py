@@ -53,6 +53,7 @@ from orchestrator.cosim.system import (
     Connection,
     Delivery,
     Event,
+    ExtrapolatedInput,
     Result,
     RotatingInput,
     Signal,
@@ -335,6 +336,8 @@ def describe(
     unit_dirs: dict[str, str] | None = None,
     infos: dict[str, UnitInfo] | None = None,
     record_point: str = "mixed",
+    extrapolation: str = "rotation",
+    extrapolated_inputs: Sequence[ExtrapolatedInput] = (),
 ) -> tuple[str, bytes]:
     """The core's description of a system.
 
@@ -370,6 +373,9 @@ def describe(
         Component name -> :class:`~orchestrator.cosim.system.UnitInfo` (read when missing).
     record_point : {"mixed", "before-inputs", "after-inputs"}
         Where the Jacobi ordering records (:class:`~orchestrator.cosim.master.Master`).
+    extrapolation : {"rotation", "difference", "derotated"}
+    extrapolated_inputs : sequence of ExtrapolatedInput
+        The input extrapolation (:mod:`orchestrator.cosim.extrapolation`).
 
     Returns
     -------
@@ -390,7 +396,11 @@ def describe(
         if c.name not in infos:
             infos[c.name] = unit_info(c.name, c.fmu)
     check_connections(connections, infos)
-    _check_rotating(rotating_inputs, infos)
+    _check_intermediate(
+        [("rotating input", r.component, (r.re, r.im)) for r in rotating_inputs]
+        + [("extrapolated input", x.component, (x.variable,)) for x in extrapolated_inputs],
+        infos,
+    )
     if record is None:
         record = default_record(components, infos)
     for comp, var in record:
@@ -417,6 +427,8 @@ def describe(
     ]
     if record_point != "mixed":
         out.append(f"record_point {record_point}")
+    if extrapolation != "rotation":
+        out.append(f"extrapolation {extrapolation}")
     if stop_time is not None:
         out.append(f"stop_time {_real(stop_time)}")
     if link_delay is None and deliveries:
@@ -449,6 +461,11 @@ def describe(
             f"rotate {_tok(r.component)} {_tok(elem(r.component, r.re))} "
             f"{_tok(elem(r.component, r.im))} {_tok(rc)} {_tok(elem(rc, rv))} {_real(r.omega_b)}"
         )
+    for x in extrapolated_inputs:
+        period = _real(x.sample_period) if x.sample_period is not None else "0"
+        out.append(
+            f"extrapolate {_tok(x.component)} {_tok(elem(x.component, x.variable))} {period}"
+        )
     for comp, var in record:
         out.append(f"record {_tok(comp)} {_tok(elem(comp, var))}")
     for e in sorted(events):
@@ -477,18 +494,19 @@ def describe(
     return "\n".join(out) + "\n", bytes(blob)
 
 
-def _check_rotating(rotating_inputs, infos: dict[str, UnitInfo]) -> None:
-    """An FMI 3.0 unit takes a rotating input through Intermediate Update: both inputs must
-    be declared for it (the Python engine's words, orchestrator.cosim.master._Rotate)."""
-    for r in rotating_inputs:
-        info = infos.get(r.component)
+def _check_intermediate(items, infos: dict[str, UnitInfo]) -> None:
+    """An FMI 3.0 unit takes a rotating or extrapolated input through Intermediate Update:
+    each ``(what, component, inputs)`` must be declared for it (the Python engine's words,
+    orchestrator.cosim.master._Extrapolate)."""
+    for what, comp, names in items:
+        info = infos.get(comp)
         if info is None or info.fmi_version != 3:
             continue
-        for n in (r.re, r.im):
-            declared = info.element(r.component, n).intermediate_update
+        for n in names:
+            declared = info.element(comp, n).intermediate_update
             if not (info.caps.intermediate_update and declared):
                 raise ValueError(
-                    f"rotating input {r.component}.{n}: an FMI 3.0 unit takes it through "
+                    f"{what} {comp}.{n}: an FMI 3.0 unit takes it through "
                     "Intermediate Update (providesIntermediateUpdate and the input's "
                     'intermediateUpdate="true"), which this unit does not declare'
                 )
@@ -740,6 +758,8 @@ def run_compiled(
     record_point: str = "mixed",
     out: Path | None = None,
     chunk_rows: int | None = None,
+    extrapolation: str = "rotation",
+    extrapolated_inputs: Sequence[ExtrapolatedInput] = (),
 ) -> Result:
     """Run a system with the compiled core (what ``Master(engine="compiled").run`` does).
 
@@ -780,6 +800,8 @@ def run_compiled(
         stop_time=stop_time,
         infos=infos,
         record_point=record_point,
+        extrapolation=extrapolation,
+        extrapolated_inputs=extrapolated_inputs,
     )
     needs_grid = bool(signals) or any(_link_line(c, step)[1] for c in connections)
     text, _ = describe(**common)

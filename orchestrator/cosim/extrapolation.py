@@ -75,6 +75,24 @@ __all__ = ["METHODS", "Line", "Extrapolation"]
 METHODS = ("rotation", "difference", "derotated")
 
 
+def _turn(x: float) -> tuple[float, float]:
+    """(cos x, sin x) in the operations of ``turn`` in fmus/core/mgcore_extrap.c (the core
+    uses no libm): x halved to |y| <= 1/32, Taylor polynomials to y^8 and y^9, doubled back
+    by squaring e^{jy}."""
+    y, m = x, 0
+    while (y > 0.03125 or y < -0.03125) and m < 64:
+        y = y * 0.5
+        m += 1
+    y2 = y * y
+    c = 1.0 + y2 * (-1.0 / 2.0 + y2 * (1.0 / 24.0 + y2 * (-1.0 / 720.0 + y2 * (1.0 / 40320.0))))
+    s = y * (
+        1.0 + y2 * (-1.0 / 6.0 + y2 * (1.0 / 120.0 + y2 * (-1.0 / 5040.0 + y2 * (1.0 / 362880.0))))
+    )
+    for _ in range(m):
+        c, s = c * c - s * s, 2.0 * c * s
+    return c, s
+
+
 @dataclass(frozen=True)
 class Line:
     """The inputs over one step: u(t) = u + du (t - t) for t from ``t`` to the next point.
@@ -202,14 +220,17 @@ class Extrapolation:
         if prev is None or prev[3] != epoch or self.method == "rotation":
             return Line(t, u, du)  # no history: the rotation term alone, scalars held
         dt = t - prev[0]
-        # interleaved (re, im) pairs are complex numbers
-        v, v_prev = u[:npair].view(np.complex128), prev[1][:npair].view(np.complex128)
-        dv = du[:npair].view(np.complex128)
+        # real arithmetic in the operations of fmus/core/mgcore_extrap.c (the same bits)
+        re, im = u[0:npair:2], u[1:npair:2]
+        p_re, p_im = prev[1][0:npair:2], prev[1][1:npair:2]
         if self.method == "difference":
-            dv[:] = (v - v_prev) / dt
+            du[0:npair:2] = (re - p_re) / dt
+            du[1:npair:2] = (im - p_im) / dt
         else:
             dphi = self._omega_b * (0.5 * dt) * (rate + prev[2])
-            dv += (v - v_prev * np.exp(1j * dphi)) / dt
+            c, sn = np.array([_turn(x) for x in dphi.tolist()]).reshape(-1, 2).T
+            du[0:npair:2] += (re - (p_re * c - p_im * sn)) / dt
+            du[1:npair:2] += (im - (p_re * sn + p_im * c)) / dt
         du[npair:] = (u[npair:] - prev[1][npair:]) / dt
         if j is not None:
             du[npair:][self._sampled & (j != prev[4])] = 0.0

@@ -36,11 +36,13 @@ agree to the last bit (``tests/cosim/test_engines.py``).  The data types live in
 
 Input extrapolation (:mod:`orchestrator.cosim.extrapolation`): after the inputs of a
 communication point are set, the master sends the derivative of every rotating and
-extrapolated input (``fmi2SetRealInputDerivatives``), so the units move these inputs on a
-straight line within the step.  ``extrapolation="rotation"`` (the default, both engines)
-turns the phasors at their rate; ``"difference"`` and ``"derotated"`` (the Python engine)
-take the change since the last communication point, restarted at every event point, and
-make the coupling second order in h in the feedthrough ordering (docs/convergence.md).
+extrapolated input (``fmi2SetRealInputDerivatives``; an FMI 3.0 unit gets the line in its
+Intermediate Update), so the units move these inputs on a straight line within the step.
+``extrapolation="rotation"`` (the master's default) turns the phasors at their rate;
+``"difference"`` and ``"derotated"`` take the change since the last communication point,
+restarted at every event point, and make the coupling second order in h in the feedthrough
+ordering (docs/convergence.md).  Both engines compute the lines in the same operations
+(``fmus/core/mgcore_extrap.c``).
 """
 
 from __future__ import annotations
@@ -226,16 +228,6 @@ class _Extrapolate:
                 fn = unit.raw["fmi2SetRealInputDerivatives"]
                 call = (unit, names, refs, n, (ctypes.c_int * n)(*[1] * n), ptr, fn)
             else:
-                for name in names:
-                    if not (
-                        unit.info.caps.intermediate_update
-                        and unit.element(name).intermediate_update
-                    ):
-                        raise ValueError(
-                            f"extrapolated input {unit.name}.{name}: an FMI 3.0 unit takes it "
-                            "through Intermediate Update (providesIntermediateUpdate and the "
-                            'input\'s intermediateUpdate="true"), which this unit does not declare'
-                        )
                 # (writer, t_k, u_k, du_k) read by the unit's Intermediate Update callback
                 extra = [unit.writer(names), 0.0, np.zeros(n), np.zeros(n)]
                 unit.extrapolations.append(extra)
@@ -289,8 +281,7 @@ class Master:
         How the rotating (and extrapolated) inputs move within a step
         (:mod:`orchestrator.cosim.extrapolation`): ``"rotation"`` (the default) turns each
         phasor at its rate; ``"difference"`` and ``"derotated"`` add the change since the
-        last communication point, restarted at every event point (second order in h; the
-        Python engine: the compiled engine refuses them).
+        last communication point, restarted at every event point (second order in h).
     extrapolated_inputs : sequence of ExtrapolatedInput, optional
         Scalar inputs extrapolated from their last two communication points (with
         ``"difference"`` or ``"derotated"``).
@@ -343,11 +334,6 @@ class Master:
             raise ValueError(
                 "extrapolated_inputs need extrapolation = 'difference' or 'derotated' "
                 "('rotation' extrapolates rotating inputs only)"
-            )
-        if engine == "compiled" and extrapolation != "rotation":
-            raise ValueError(
-                f"extrapolation = {extrapolation!r}: the compiled engine implements "
-                "'rotation' only; use engine = 'python'"
             )
         self.extrapolation = extrapolation
         self.extrapolated_inputs = list(extrapolated_inputs)
@@ -538,7 +524,17 @@ class Master:
             """The bus index that feeds an extrapolated input."""
             if comp not in self.units:
                 raise ValueError(f"{what}: unknown component {comp!r}")
-            self.units[comp].element(var)
+            unit = self.units[comp]
+            el = unit.element(var)
+            if unit.version == 3 and not (
+                unit.info.caps.intermediate_update and el.intermediate_update
+            ):
+                kind = " ".join(what.split()[:2])  # "rotating input" or "extrapolated input"
+                raise ValueError(
+                    f"{kind} {comp}.{var}: an FMI 3.0 unit takes it through Intermediate "
+                    "Update (providesIntermediateUpdate and the input's "
+                    'intermediateUpdate="true"), which this unit does not declare'
+                )
             if (comp, var) in seen:
                 raise ValueError(f"{what}: {comp}.{var} is extrapolated twice")
             seen.add((comp, var))
@@ -686,6 +682,8 @@ class Master:
                 record_point=self.record_point,
                 out=out,
                 chunk_rows=chunk_rows,
+                extrapolation=self.extrapolation,
+                extrapolated_inputs=self.extrapolated_inputs,
             )
         else:
             result = self._run_python(stop_time, events, start_time, out, chunk_rows)
@@ -713,6 +711,8 @@ class Master:
                 signals=[(s, np.zeros(1), np.zeros(1)) for s in self.signals],
                 rotating_inputs=self.rotating_inputs,
                 record_point=self.record_point,
+                extrapolation=self.extrapolation,
+                extrapolated_inputs=self.extrapolated_inputs,
             )
             with core.CoreSystem(text, blob) as cs:
                 return cs.plan()
