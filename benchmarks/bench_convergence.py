@@ -26,7 +26,8 @@ Methods (docs/convergence.md; ``orchestrator/cosim/extrapolation.py``), written
     The DG voltages from their last two communication points (the backward difference of
     the phasor; or of the de-rotated phasor plus the exact rotation), restarted at every
     event point; by default also the SG speeds into the Supervisor and the Supervisor's
-    references dFR into the DGs (restarted at its sample instants t0 + j T_s).  Python engine.
+    references dFR into the DGs (restarted at its sample instants t0 + j T_s).  The
+    scenario's engine (both engines compute the same lines).
 ``pc``
     A predictor-corrector step with rollback by FMU state (``benchmarks/predictor_corrector.py``)
     on top of ``derotated``.  Python engine.
@@ -148,27 +149,6 @@ def parse_candidate(spec: str) -> Candidate:
     return Candidate(method, groups)
 
 
-def supervisor_sample_period(system: builder.System) -> float | None:
-    """The Supervisor's sampling period T_s of its SFC outputs (None if it is continuous).
-
-    Parameters
-    ----------
-    system : System
-
-    Returns
-    -------
-    float or None
-    """
-    start = {
-        **fmus.start_values("Supervisor"),
-        **next(c.start for c in system.components if c.name == "sup"),
-    }
-    sampled = start.get("sampled", True)
-    if isinstance(sampled, str):
-        sampled = sampled.strip().lower() in ("true", "1")
-    return float(start["T_s"]) if sampled else None
-
-
 def extrapolated_inputs(system: builder.System, groups) -> list[ExtrapolatedInput]:
     """The scalar inputs of the test microgrid that a candidate extrapolates.
 
@@ -183,7 +163,7 @@ def extrapolated_inputs(system: builder.System, groups) -> list[ExtrapolatedInpu
     list of ExtrapolatedInput
     """
     out = []
-    t_s = supervisor_sample_period(system)
+    t_s = builder.supervisor_sample_period(system)
     for c in system.connections:
         if "omega" in groups and c.dst == "sup" and c.dst_var.startswith("omega["):
             out.append(ExtrapolatedInput(c.dst, c.dst_var))
@@ -210,7 +190,7 @@ def make_master(system: builder.System, s: scenario.Scenario, cand: Candidate) -
     Master
     """
     if cand.method == "rotation":
-        return builder.make_master(system, s)
+        return builder.make_master(system, s.with_changes(extrapolation="phasor"))
     pc = cand.method.startswith("pc")
     extra = {"at_events_only": cand.method == "pc-events"} if pc else {}
     cls = PredictorCorrector if pc else Master
@@ -232,7 +212,7 @@ def make_master(system: builder.System, s: scenario.Scenario, cand: Candidate) -
         decimation=s.decimation,
         signals=system.signals,
         rotating_inputs=builder.rotating_inputs(system),
-        engine="python",
+        engine="python" if pc or cand.method == "outder" else s.engine,
         extrapolation="derotated" if pc or cand.method == "outder" else cand.method,
         extrapolated_inputs=extrapolated_inputs(system, cand.inputs),
         **extra,
@@ -392,8 +372,8 @@ def run_one(
     h_int : float, optional
         The DG FMUs' sub-step in seconds (default: the FMUs' own).
     engine : {"compiled", "python"}, optional
-        The engine of a ``rotation`` run (default: the scenario's; the other methods run
-        in the Python engine).
+        The engine of a ``rotation``, ``difference`` or ``derotated`` run (default: the
+        scenario's; the predictor-corrector candidates run in the Python engine).
     cand : Candidate, optional
         The coupling method (default: ``rotation``).
     ffc_sets : optional
@@ -762,8 +742,8 @@ def main(argv: list[str] | None = None) -> int:
         "--ref-engine",
         choices=("python", "compiled"),
         default="compiled",
-        help="engine of the rotation references (default compiled: the same results as the "
-        "Python engine, faster); the other methods run in the Python engine",
+        help="engine of the references (default compiled: the same results as the Python "
+        "engine, faster); the predictor-corrector candidates run in the Python engine",
     )
     ap.add_argument(
         "--substeps",
@@ -815,8 +795,8 @@ def main(argv: list[str] | None = None) -> int:
         f"sup.f_coi x {F0:g} Hz "
         + (f"every {args.grid:g} ms" if grid > 0 else "at every communication point of a run")
         + f"; criterion {args.tol:g} mHz; DG "
-        f"sub-step h_int = {sub_default * 1e3:g} ms unless the row says otherwise; rotation "
-        f"runs under test: {base.engine} engine, the other methods: python engine"
+        f"sub-step h_int = {sub_default * 1e3:g} ms unless the row says otherwise; runs under "
+        f"test: {base.engine} engine (pc, pc-events, outder: python engine)"
     )
     all_runs: list[Run] = []
     lines: list[str] = []

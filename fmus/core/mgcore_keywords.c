@@ -574,7 +574,7 @@ static int extrapolate_line(P *p) {
     Extrapolated *x;
     const Var *v;
     Unit *un;
-    int i;
+    int i, k;
     if (GROW(s->xins, s->nxins, s->capxins)) return perr(p, "out of memory");
     x = &s->xins[s->nxins];
     memset(x, 0, sizeof *x);
@@ -586,15 +586,14 @@ static int extrapolate_line(P *p) {
     if (x->period < 0.0)
         return perr(p, "extrapolated input %s.%s: sample period = %s must be >= 0 (0: not "
                     "sampled)", un->name, v->name, p->l->tok[3]);
-    if (v->type != T_REAL || v->causality != C_INPUT)
-        return perr(p, "extrapolated input %s.%s: must be a Real input", un->name, v->name);
     for (i = 0; i < s->nxins; i++)
-        if (s->xins[i].unit == x->unit && s->xins[i].var == x->var)
-            return perr(p, "extrapolated input %s.%s is extrapolated twice", un->name, v->name);
-    for (i = 0; i < s->nrots; i++)
-        if (s->rots[i].unit == x->unit && (s->rots[i].re == x->var || s->rots[i].im == x->var))
-            return perr(p, "extrapolated input %s.%s is also a rotating input", un->name,
-                        v->name);
+        if (s->xins[i].unit == x->unit && s->xins[i].var == x->var) break;
+    for (k = 0; k < s->nrots; k++)
+        if (s->rots[k].unit == x->unit && (s->rots[k].re == x->var || s->rots[k].im == x->var))
+            break;
+    if (i < s->nxins || k < s->nrots)
+        return perr(p, "extrapolated input %s.%s: %s.%s is extrapolated twice", un->name, v->name,
+                    un->name, v->name);
     if (un->version == 3 && !un->provides_iu)
         return perr(p, "extrapolated input %s.%s: an FMI 3.0 unit takes it through "
                     "Intermediate Update (providesIntermediateUpdate and the input's "

@@ -638,6 +638,12 @@ static int plan_unit_derivatives(mgc_system *s, Build *b, int u) {
             return core_invalid(s, "extrapolated input %s.%s must be fed by zero-delay connections",
                                 un->name, un->vars[x->var].name);
         }
+        if (un->vars[x->var].type != T_REAL || un->vars[x->var].causality != C_INPUT ||
+            un->vars[x->var].variability != V_CONTINUOUS) {
+            free(vars);
+            return core_invalid(s, "extrapolated input %s.%s is not a continuous Real input",
+                                un->name, un->vars[x->var].name);
+        }
         vars[k] = x->var;
         a->xperiod[k - 2 * npair] = x->period;
         k++;

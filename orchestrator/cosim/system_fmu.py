@@ -67,6 +67,7 @@ from orchestrator.cosim.system import (
     Connection,
     Delivery,
     Event,
+    ExtrapolatedInput,
     RotatingInput,
     Signal,
     time_grid,
@@ -145,6 +146,8 @@ def write_system_fmu(
     deliveries: Sequence[Delivery] = (),
     signals: Sequence[Signal] = (),
     rotating_inputs: Sequence[RotatingInput] = (),
+    extrapolation: str = "rotation",
+    extrapolated_inputs: Sequence[ExtrapolatedInput] = (),
     outputs: Sequence[tuple[str, str]] = (),
     inputs: Sequence[tuple[str, str]] = (),
     parameters: Sequence[tuple[str, str]] = (),
@@ -165,6 +168,8 @@ def write_system_fmu(
     components, connections, step, ordering, record, events, signals, rotating_inputs
         The system, as for :class:`~orchestrator.cosim.master.Master` (``record`` only says
         which variables each communication point reads, as a run of the master would).
+    extrapolation, extrapolated_inputs
+        The input extrapolation, as for :class:`~orchestrator.cosim.master.Master`.
     deliveries : sequence of Delivery
         Events sent over a link; they move with the ``link_delay`` parameter.
     outputs, inputs, parameters : sequence of (component, variable)
@@ -329,6 +334,8 @@ def write_system_fmu(
         record=record,
         signals=tables,
         rotating_inputs=rotating_inputs,
+        extrapolation=extrapolation,
+        extrapolated_inputs=extrapolated_inputs,
         events=events,
         start_time=start_time,
         deliveries=deliveries,

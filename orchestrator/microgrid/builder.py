@@ -35,6 +35,7 @@ from orchestrator.cosim.master import (
     Connection,
     Delivery,
     Event,
+    ExtrapolatedInput,
     Master,
     Result,
     RotatingInput,
@@ -660,10 +661,62 @@ def rotating_inputs(system: System) -> list[RotatingInput]:
     ]
 
 
+def supervisor_sample_period(system: System) -> float | None:
+    """The Supervisor's sampling period T_s of its SFC outputs in seconds (None when it
+    runs continuous: ``sampled = false``)."""
+    start = {
+        **fmus.start_values("Supervisor"),
+        **next(c.start for c in system.components if c.name == "sup"),
+    }
+    sampled = start.get("sampled", True)
+    if isinstance(sampled, str):
+        sampled = sampled.strip().lower() in ("true", "1")
+    return float(start["T_s"]) if sampled else None
+
+
+def extrapolated_inputs(system: System) -> list[ExtrapolatedInput]:
+    """The scalar inputs the second-order coupling extrapolates besides the DG voltages
+    (docs/convergence.md): the SG speeds into the Supervisor (its SFC integrates the COI
+    frequency) and the Supervisor's references dFR into the DGs, restarted at its sample
+    instants t_0 + j T_s (the SFC part of dFR is sampled and held)."""
+    t_s = supervisor_sample_period(system)
+    out = []
+    for c in system.connections:
+        if c.dst == "sup" and c.dst_var.startswith("omega["):
+            out.append(ExtrapolatedInput(c.dst, c.dst_var))
+        elif c.src == "sup" and c.dst_var == "dFR":
+            out.append(ExtrapolatedInput(c.dst, c.dst_var, sample_period=t_s))
+    return out
+
+
+def coupling(system: System, scn: Scenario) -> dict:
+    """The master's input extrapolation for a scenario's ``extrapolation``: the keywords
+    ``rotating_inputs``, ``extrapolation`` and ``extrapolated_inputs`` of
+    :class:`~orchestrator.cosim.master.Master` (and of a system FMU).
+
+    ``"derotated"`` (the default): the DG voltages, the SG speeds into the Supervisor and
+    its references into the DGs from their last two points (second order in h);
+    ``"phasor"``: the DG voltages turn with the COI frequency only (first order);
+    ``"none"``: every input held over the step."""
+    if scn.extrapolation == "none":
+        return {"rotating_inputs": (), "extrapolation": "rotation", "extrapolated_inputs": ()}
+    if scn.extrapolation == "phasor":
+        return {
+            "rotating_inputs": rotating_inputs(system),
+            "extrapolation": "rotation",
+            "extrapolated_inputs": (),
+        }
+    return {
+        "rotating_inputs": rotating_inputs(system),
+        "extrapolation": "derotated",
+        "extrapolated_inputs": extrapolated_inputs(system),
+    }
+
+
 def make_master(system: System, scn: Scenario, progress: bool = False) -> Master:
-    """The master for a built system, with the scenario's engine (phasor extrapolation
-    unless the scenario says ``extrapolation = "none"``); its results note the FFC deliveries
-    dropped because they would arrive after the stop time (``dropped_deliveries``)."""
+    """The master for a built system, with the scenario's engine and input extrapolation
+    (:func:`coupling`); its results note the FFC deliveries dropped because they would
+    arrive after the stop time (``dropped_deliveries``)."""
     return Master(
         system.components,
         system.connections,
@@ -673,9 +726,9 @@ def make_master(system: System, scn: Scenario, progress: bool = False) -> Master
         decimation=scn.decimation,
         signals=system.signals,
         progress=progress,
-        rotating_inputs=rotating_inputs(system) if scn.extrapolation == "phasor" else (),
         notes={"dropped_deliveries": system.dropped_deliveries},
         engine=scn.engine,
+        **coupling(system, scn),
     )
 
 

@@ -40,6 +40,8 @@ __all__ = [
 
 #: the default communication step (the convergence study in docs/convergence.md)
 DEFAULT_STEP = 5e-4
+#: the scenario's ``extrapolation`` values (orchestrator.microgrid.builder.coupling)
+EXTRAPOLATIONS = ("derotated", "phasor", "none")
 
 #: the scenarios shipped with the package (installed from ``scenarios/`` of the source
 #: tree; in a source checkout, that folder itself)
@@ -203,7 +205,10 @@ class Scenario:
     ffc: FfcDesign = field(default_factory=FfcDesign)
     decimation: int = 10
     record: tuple[str, ...] = ()  # "component.variable"; empty: the default set
-    extrapolation: str = "phasor"  # "phasor": DG voltages turn with the COI frequency in a step
+    #: the master's input extrapolation (orchestrator.microgrid.builder.coupling):
+    #: "derotated" (second order), "phasor" (the DG voltages turn with the COI frequency,
+    #: first order) or "none"
+    extrapolation: str = "derotated"
     engine: str = "compiled"  # "compiled" (the C core) or "python" (the reference loop)
     fmi_version: int = 2  # the unit FMUs: the FMI 2.0 builds (the default) or the FMI 3.0 ones
     #: a microgrid file (orchestrator.microgrid.feeder), absolute once loaded from a file
@@ -253,9 +258,11 @@ class Scenario:
         times = [o.time for o in ops]
         if times != sorted(times):
             raise ScenarioError(f"operation times {times} must be in increasing order")
-        extrapolation = data.get("extrapolation", "phasor")
-        if extrapolation not in ("phasor", "none"):
-            raise ScenarioError(f"extrapolation = {extrapolation!r} must be 'phasor' or 'none'")
+        extrapolation = data.get("extrapolation", "derotated")
+        if extrapolation not in EXTRAPOLATIONS:
+            raise ScenarioError(
+                f"extrapolation = {extrapolation!r} must be one of {', '.join(EXTRAPOLATIONS)}"
+            )
         engine = data.get("engine", "compiled")
         if engine not in ("compiled", "python"):
             raise ScenarioError(f"engine = {engine!r} must be 'compiled' or 'python'")

@@ -293,11 +293,11 @@ def _df_table(df: pd.DataFrame, floatfmt: str = ".4g") -> Table:
 def _setup(scn: scenario.Scenario) -> str:
     """'step 0.5 ms, feedthrough ordering, phasor extrapolation of the DGs' voltages'."""
     order = {"feedthrough": "feedthrough", "jacobi": "Jacobi"}.get(scn.ordering, scn.ordering)
-    extra = (
-        "phasor extrapolation of the DGs' voltages"
-        if scn.extrapolation == "phasor"
-        else "no input extrapolation"
-    )
+    extra = {
+        "derotated": "second-order input extrapolation (derotated: the DGs' voltages, the SG "
+        "speeds and the Supervisor's references)",
+        "phasor": "phasor extrapolation of the DGs' voltages",
+    }.get(scn.extrapolation, "no input extrapolation")
     return f"step {scn.step * 1e3:g} ms, {order} ordering, {extra}"
 
 

@@ -91,7 +91,7 @@ def microgrid_system_fmu(scn, out: str | os.PathLike, system=None, fmi_version: 
         events=events,
         deliveries=system.deliveries,
         signals=system.signals,
-        rotating_inputs=microgrid.rotating_inputs(system) if scn.extrapolation == "phasor" else (),
+        **microgrid.coupling(system, scn),
         outputs=outputs,
         inputs=inputs,
         parameters=parameters,

@@ -14,7 +14,8 @@ Checked: ``"rotation"`` is first order in h, ``"difference"`` and ``"derotated"`
 order; across a switching the differences restart (without the restart the extrapolated
 jump makes them first order, ten times off); the Jacobi ordering sees an event one step
 late and, with the coupling unit's inputs extrapolated too, is otherwise second order; the
-two engines agree bit for bit on ``"rotation"``; bad extrapolation settings are refused.
+two engines agree (to 1e-12, in fact bit for bit) on every method and ordering, through a
+switching; bad extrapolation settings are refused alike by both.
 """
 
 from __future__ import annotations
@@ -23,7 +24,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 from scipy.linalg import expm
 
@@ -81,6 +81,8 @@ def units(tmp_path_factory) -> dict[str, Path]:
 
 
 def master(units, h, method, ordering="feedthrough", link_inputs=False, engine="python"):
+    """The coupled lags with the given coupling (``link_inputs``: the coupling unit's inputs
+    extrapolated as well)."""
     comps = [
         Component("a", units["Lag"], {"T": T_A, "x0_re": Z0[0].real, "x0_im": Z0[0].imag}),
         Component("b", units["Lag"], {"T": T_B, "x0_re": Z0[1].real, "x0_im": Z0[1].imag}),
@@ -166,23 +168,39 @@ def test_jacobi_sees_an_event_one_step_late_and_is_otherwise_second_order(units,
     assert np.all(np.abs(orders(lagging) - 1.0) < 0.15), lagging
 
 
-def test_the_engines_agree_on_rotation(units):
+@pytest.mark.parametrize(
+    ("method", "ordering", "link_inputs"),
+    [
+        ("rotation", "feedthrough", False),
+        ("difference", "feedthrough", True),
+        ("derotated", "feedthrough", True),
+        ("derotated", "jacobi", True),
+    ],
+)
+def test_the_engines_agree(units, method, ordering, link_inputs):
+    """The compiled core (fmus/core/mgcore_extrap.c) and the Python engine
+    (orchestrator/cosim/extrapolation.py) compute the same lines, restart included."""
     events = [Event(T_EVENT, "link", "s", S_AFTER)]
     runs = [
-        master(units, 0.005, "rotation", engine=e).run(STOP, events) for e in ("python", "compiled")
+        master(units, 0.005, method, ordering, link_inputs, engine=e).run(STOP, events)
+        for e in ("python", "compiled")
     ]
     assert all(r.ok for r in runs), [r.error for r in runs]
-    pd.testing.assert_frame_equal(runs[0].data, runs[1].data, check_exact=True)
+    diff = np.max(np.abs(runs[0].data.to_numpy() - runs[1].data.to_numpy()))
+    print(method, ordering, "max |python - compiled| =", diff)
+    assert diff <= 1e-12
+    assert runs[0].data.index.equals(runs[1].data.index)
+    # the run moves: the comparison is not of two constants
+    assert np.ptp(runs[0].data.to_numpy(), axis=0).min() > 0.01
 
 
-def test_bad_extrapolation_settings_are_refused(units):
+@pytest.mark.parametrize("engine", ["python", "compiled"])
+def test_bad_extrapolation_settings_are_refused(units, engine):
     with pytest.raises(ValueError, match="extrapolation = 'spline' must be one of"):
-        master(units, 0.01, "spline")
-    with pytest.raises(ValueError, match="the compiled engine implements 'rotation' only"):
-        master(units, 0.01, "derotated", engine="compiled")
+        master(units, 0.01, "spline", engine=engine)
     with pytest.raises(ValueError, match="extrapolated_inputs need extrapolation"):
-        master(units, 0.01, "rotation", link_inputs=True)
-    m = master(units, 0.01, "difference")
+        master(units, 0.01, "rotation", link_inputs=True, engine=engine)
+    m = master(units, 0.01, "difference", engine=engine)
     m.extrapolated_inputs = [ExtrapolatedInput("link", "s")]  # fed by no connection
     with pytest.raises(ValueError, match="extrapolated input link.s must be fed by zero-delay"):
         m.run(STOP)
