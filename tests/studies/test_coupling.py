@@ -28,7 +28,7 @@ import pandas as pd
 import pytest
 
 from orchestrator.analysis import ffc
-from orchestrator.microgrid import scenario
+from orchestrator.microgrid import builder, scenario
 from orchestrator.microgrid.scenario import Operation
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -94,3 +94,29 @@ def test_second_order_on_the_microgrid(freq):
     assert 1.6 < e[("rotation", 1e-3)] / e[("rotation", 5e-4)] < 2.4  # 2 for first order
     assert e[("derotated", 1e-3)] < 0.5 * e[("rotation", 5e-4)]
     assert e[("derotated", 2e-3)] < 1e-3  # the 1 mHz criterion at 2 ms
+
+
+@pytest.mark.parametrize("fmi_version", [2, 3])
+def test_the_engines_agree_on_the_microgrid(fmi_version):
+    """The scenario's default coupling (``derotated``, builder.coupling) in both engines:
+    the compiled core (fmus/core/mgcore_extrap.c; FMI 3.0 units through Intermediate
+    Update) gives the Python engine's run, case 1 around TSW4's closing and its FFC
+    delivery, at the default step."""
+    base = scenario.load(ROOT / "scenarios" / "single_event.toml")
+    first = base.operations[0]
+    op = Operation(time=T_OP, switch=first.switch, action=first.action, ffc=first.ffc)
+    scn = base.with_changes(case=1, stop_time=STOP, operations=(op,), fmi_version=fmi_version)
+    assert scn.extrapolation == "derotated"
+    sets = ffc.sets_for(scn)
+    system = builder.build(scn, sets)
+    runs = {
+        e: builder.make_master(system, scn.with_changes(engine=e)).run(STOP, system.events)
+        for e in ("python", "compiled")
+    }
+    assert all(r.ok for r in runs.values()), {e: r.error for e, r in runs.items()}
+    a, b = runs["python"].data, runs["compiled"].data
+    assert a.index.equals(b.index) and list(a.columns) == list(b.columns)
+    diff = np.nanmax(np.abs(a.to_numpy() - b.to_numpy()))
+    print(f"FMI {fmi_version}.0 units: max |python - compiled| = {diff:.3g} over {a.shape}")
+    assert diff <= 1e-12
+    assert 60.0 - 60.0 * a["sup.f_coi"].min() > 0.02  # the operation moves it
