@@ -1,10 +1,11 @@
 """The master's engines against libcosim on the same FMUs and step, in one run.
 
-The 110 s restoration scenario (case 2, no delays, the default step h = 0.5 ms), without the
+The 110 s restoration scenario (case 2, no delays, the scenario's step), without the
 RegD/PV signals (an SSP cannot carry them; libcosim gets the switch operations as overrides).
 Prints the wall times of:
 
-- the compiled engine (the default: feedthrough ordering with phasor extrapolation), and the
+- the compiled engine (the default: feedthrough ordering with the scenario's input
+  extrapolation), and the
   same in Jacobi ordering without extrapolation (the algorithm libcosim runs);
 - the Python engine (the reference loop);
 - libcosim with ``numWorkerThreads="0"`` (inline) and with its default thread pool;
@@ -18,11 +19,12 @@ where the time goes (per kind of FMI call and per unit).
 The compiled engine is timed three times (the machine is shared: the spread is printed);
 its figures use the fastest.
 
-Last, for issue 14: the restoration scenario as shipped (RegD and PV), case 1 with the FFC
-link's delay dT_d = 0.2 s, on one core (the process pinned to one CPU), the compiled
-engine's real-time factor (target >= 50 x) with the set-up apart.
+Last: the restoration scenario as shipped (RegD and PV, its default step and coupling),
+case 1 with the FFC link's delay dT_d = 0.2 s, on one core (the process pinned to one CPU),
+the compiled engine's real-time factor (target >= 200 x on an idle machine) with the set-up
+apart; ``--one-core`` runs only this part.
 
-Run: ``python benchmarks/bench_master.py [--stop 110]``.
+Run: ``python benchmarks/bench_master.py [--stop 110] [--one-core]``.
 """
 
 from __future__ import annotations
@@ -54,7 +56,11 @@ def timed(system, scn, engine: str, profile: bool = False):
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--stop", type=float, default=110.0)
+    ap.add_argument("--one-core", action="store_true", help="only the one-core study")
     args = ap.parse_args()
+    if args.one_core:
+        study_on_one_core(args.stop)
+        return 0
     base = scenario.shipped("restoration")
     scn = base.with_changes(
         case=2,
@@ -151,7 +157,7 @@ def main() -> int:
 
 
 def study_on_one_core(stop: float) -> None:
-    """Issue 14: the restoration scenario as shipped (RegD load variation and PV), case 1
+    """The restoration scenario as shipped (RegD load variation and PV), case 1
     with the FFC link's delay dT_d = 0.2 s, the compiled engine, pinned to one core; the
     set-up (system build with the FFC designs, from the cache if it holds them) apart."""
     import os
@@ -172,9 +178,10 @@ def study_on_one_core(stop: float) -> None:
     w = min(walls)
     print(
         f"restoration as shipped (RegD, PV), case 1, dT_d = 0.2 s, {stop:g} s, one core "
-        f"(cpu {sorted(os.sched_getaffinity(0))}): set-up {setup:.2f} s; runs "
+        f"(cpu {sorted(os.sched_getaffinity(0))}), h = {scn.step * 1e3:g} ms, extrapolation "
+        f"{scn.extrapolation}: set-up {setup:.2f} s; runs "
         f"{', '.join(f'{x:.2f} s' for x in walls)}; fastest {w:.2f} s = {stop / w:.1f} x real "
-        f"time (target >= 50 x: {'met' if stop / w >= 50 else 'NOT met'})"
+        f"time (target >= 200 x on an idle machine: {'met' if stop / w >= 200 else 'NOT met'})"
     )
 
 

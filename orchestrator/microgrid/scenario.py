@@ -10,7 +10,7 @@ Examples
 --------
 >>> s = Scenario.from_dict({"name": "x", "case": 2, "stop_time": 1.0})
 >>> s.case, s.step, s.ordering
-(2, 0.0005, 'feedthrough')
+(2, 0.00125, 'feedthrough')
 >>> Scenario.from_dict({"nmae": "x"})  # doctest: +ELLIPSIS, +IGNORE_EXCEPTION_DETAIL
 Traceback (most recent call last):
 ...
@@ -38,8 +38,12 @@ __all__ = [
     "load",
 ]
 
-#: the default communication step (the convergence study in docs/convergence.md)
-DEFAULT_STEP = 5e-4
+#: the default communication step (the convergence study in docs/convergence.md): the
+#: largest whose COI-frequency error is below 1 mHz with the second-order coupling that
+#: divides the Supervisor's sample period (0.5 s) and the 5 ms recording interval
+DEFAULT_STEP = 1.25e-3
+#: the default decimation: a record every 5 ms at the default step
+DEFAULT_DECIMATION = 4
 #: the scenario's ``extrapolation`` values (orchestrator.microgrid.builder.coupling)
 EXTRAPOLATIONS = ("derotated", "phasor", "none")
 
@@ -203,7 +207,7 @@ class Scenario:
     communication: Link = field(default_factory=Link)
     disturbance: Disturbance = field(default_factory=Disturbance)
     ffc: FfcDesign = field(default_factory=FfcDesign)
-    decimation: int = 10
+    decimation: int = DEFAULT_DECIMATION
     record: tuple[str, ...] = ()  # "component.variable"; empty: the default set
     #: the master's input extrapolation (orchestrator.microgrid.builder.coupling):
     #: "derotated" (second order), "phasor" (the DG voltages turn with the COI frequency,
@@ -288,7 +292,7 @@ class Scenario:
             communication=Link.from_dict("communication", data.get("communication", {})),
             disturbance=Disturbance.from_dict("disturbance", data.get("disturbance", {})),
             ffc=FfcDesign.from_dict("ffc", data.get("ffc", {})),
-            decimation=int(_number("decimation", data.get("decimation", 10), 1, integer=True)),
+            decimation=int(_number("decimation", data.get("decimation", DEFAULT_DECIMATION), 1, integer=True)),
             record=tuple(record),
             extrapolation=extrapolation,
             engine=engine,

@@ -45,7 +45,7 @@ JACOBI_TOL_MHZ = 1.0
 #: what the system FMU is, for the notes
 SYSTEM_FMU_NOTE = (
     "The system FMU (`mgcosim fmus system`) packs the same FMUs with the project's own "
-    "master algorithm (feedthrough ordering, phasor extrapolation of the DG voltages, "
+    "master algorithm (feedthrough ordering, second-order input extrapolation, "
     "communication delays, events at exact times) into one FMI 2.0 Co-Simulation FMU: an "
     "importer that steps it at any step gets the project's results."
 )
@@ -148,8 +148,8 @@ def importer_notes(step: float, case: int | None = None) -> dict[str, str]:
         f"A Jacobi importer without input extrapolation (libcosim, fmpy.ssp) stepping this "
         f"system at h = {step * 1e3:g} ms gets a COI frequency up to {figures} off the "
         "project's reference on the single-event study (TSW4 closes at 5 s, SSW1 opens at "
-        f"15 s; libcosim runs, {how}); {need}.  `mgcosim run` (feedthrough ordering, phasor "
-        "extrapolation) meets it at 0.5 ms."
+        f"15 s; libcosim runs, {how}); {need}.  `mgcosim run` (feedthrough ordering, "
+        "second-order input extrapolation) meets it at its default step, 1.25 ms."
     )
     return {"jacobi-importer": jac, "system-fmu": SYSTEM_FMU_NOTE}
 

@@ -2,8 +2,10 @@
 
 The single-event study's first operation (TSW4 closes) is moved to t_op = 0.5 s and the run
 stops 1 s later, so a window that includes the operation and the first second of the
-frequency transient runs in about a second per step size.  Cases 2 (no FFC) and 1 (FFC),
-both orderings, at the default step h = ``DEFAULT_STEP``, h / 2 and h / 4; the COI frequency
+frequency transient runs in about a second per step size.  The first-order phasor coupling
+(``extrapolation = "phasor"``, the DG voltages turn with the COI frequency; the second-order
+default is tested in tests/studies/test_coupling.py), cases 2 (no FFC) and 1 (FFC), both
+orderings, at h = 0.5 ms (the step it needs for 1 mHz), h / 2 and h / 4; the COI frequency
 ``sup.f_coi`` (x 60 Hz) is compared on a common grid.
 
 The references do not come from the ordering under test: each ordering runs at 0.1 and
@@ -16,7 +18,7 @@ it says so, against both).
 The checks: the runs stay at 60 Hz (to 1 uHz) before the operation at every step, the
 coupling error is first order in h (halving h halves the difference), the two references
 agree to a quarter of the criterion, the feedthrough ordering is more accurate than Jacobi
-at every step against either reference, and the default step meets the 1 mHz criterion in
+at every step against either reference, and h = 0.5 ms meets the 1 mHz criterion in
 the feedthrough ordering in both cases (Jacobi, with its one-step lag, does not: an expected
 failure).
 """
@@ -31,13 +33,13 @@ import pytest
 
 from orchestrator.analysis import ffc
 from orchestrator.microgrid import scenario
-from orchestrator.microgrid.scenario import DEFAULT_STEP, Operation
+from orchestrator.microgrid.scenario import Operation
 
 ROOT = Path(__file__).resolve().parents[2]
 F0 = 60.0
 TOL = 1e-3  # Hz: the convergence criterion
 REF_AGREE = 0.25 * TOL  # Hz: the two references agree to a quarter of the criterion
-H = DEFAULT_STEP
+H = 5e-4  # s: the phasor coupling's 1 mHz step (docs/convergence.md)
 GRID = 0.01  # s: the common sampling grid (a multiple of every step below)
 T_OP = GRID * round(0.5 / GRID)  # the operation on every step's grid
 STOP = T_OP + GRID * round(1.0 / GRID)
@@ -52,7 +54,9 @@ def _scenario(case: int) -> scenario.Scenario:
     first = base.operations[0]
     assert (first.switch, first.action) == ("TSW4", "close")
     op = Operation(time=T_OP, switch=first.switch, action=first.action, ffc=first.ffc)
-    return base.with_changes(case=case, stop_time=STOP, operations=(op,))
+    return base.with_changes(
+        case=case, stop_time=STOP, operations=(op,), extrapolation="phasor"
+    )
 
 
 def _steps() -> list[float]:
@@ -148,7 +152,7 @@ def test_feedthrough_is_more_accurate_than_jacobi(freq, case):
 @pytest.mark.parametrize("case", CASES)
 def test_default_step_meets_the_1_mhz_criterion(freq, case):
     # the default ordering (feedthrough, with the DGs' voltages extrapolated as phasors that
-    # turn with the COI frequency) at the default step, against the Jacobi runs' reference
+    # turn with the COI frequency) at h = 0.5 ms, against the Jacobi runs' reference
     # (independent of the ordering under test) and against its own
     f = freq[(case, "feedthrough", H)]
     err = _max_diff(f, _ref(freq, case, "jacobi"))
@@ -164,7 +168,7 @@ def test_default_step_meets_the_1_mhz_criterion(freq, case):
 @pytest.mark.xfail(
     strict=True,
     reason="Jacobi reads the Network's voltages one step late (its feedthrough lag): at "
-    "the default step it does not meet 1 mHz; the default ordering is feedthrough",
+    "0.5 ms it does not meet 1 mHz; the default ordering is feedthrough",
 )
 @pytest.mark.parametrize("case", CASES)
 def test_jacobi_at_the_default_step_meets_the_1_mhz_criterion(freq, case):

@@ -30,12 +30,17 @@ from orchestrator.studies import export
 ROOT = Path(__file__).resolve().parents[2]
 SINGLE_EVENT = ROOT / "scenarios" / "single_event.toml"
 F0 = 60.0  # Hz: sup.f_coi is in pu of f0
+EXPORT_STEP = 5e-4  # s: the step of the exported study
 
 
 @pytest.fixture(scope="module")
 def study():
-    """The single-event study: scenario, its built system and its exported SSP (packed)."""
-    scn = scenario.load(SINGLE_EVENT)
+    """The single-event study: scenario, its built system and its exported SSP (packed).
+    At 0.5 ms with the phasor coupling (the step and coupling the stated Jacobi figures and
+    their comparison below were measured with)."""
+    scn = scenario.load(SINGLE_EVENT).with_changes(
+        step=EXPORT_STEP, decimation=10, extrapolation="phasor"
+    )
     system = microgrid.build(scn, ffc.sets_for(scn))
     return scn, system
 
@@ -279,7 +284,7 @@ def test_libcosim_sampled_every_n_steps_equals_every_step(exported):
     out, _ = exported
     from orchestrator.cosim.master import Event
 
-    step = DEFAULT_STEP
+    step = EXPORT_STEP
     events = [Event(0.0035, "net", "sw[11]", True)]  # between two samples 2 ms apart
     observe = [("sup", "f_coi"), ("net", "Vmag[2]"), ("net", "energized[1]")]
     every = interop.run_libcosim(out, 0.01, step, events, observe)
@@ -386,7 +391,7 @@ def test_export_states_what_a_jacobi_importer_gets(exported, tmp_path, capsys):
     assert ssp.notes(packed) == notes
     jac = notes["jacobi-importer"]
     assert "h = 0.5 ms" in jac and "single-event study" in jac
-    assert _stated_mhz(jac, 2) == export.JACOBI_COI_ERROR_MHZ[DEFAULT_STEP][2]
+    assert _stated_mhz(jac, 2) == export.JACOBI_COI_ERROR_MHZ[EXPORT_STEP][2]
     best = export.jacobi_step()
     assert best is not None and max(export.JACOBI_COI_ERROR_MHZ[best].values()) < 1.0
     assert f"needs h <= {best * 1e6:g} us" in jac
@@ -407,7 +412,7 @@ def test_export_states_what_a_jacobi_importer_gets(exported, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "--step" in text and f"--step {best:g}" in text and "system FMU" in text
     readme = (ROOT / "README.md").read_text()
-    assert f"{export.JACOBI_COI_ERROR_MHZ[DEFAULT_STEP][2]:.4g} mHz" in readme
+    assert f"{export.JACOBI_COI_ERROR_MHZ[EXPORT_STEP][2]:.4g} mHz" in readme
     assert "--step" in readme and "system FMU" in readme
 
 

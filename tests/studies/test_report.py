@@ -19,8 +19,12 @@ from orchestrator.microgrid import scenario
 from orchestrator.studies import plots, reproduce, reproduce_report
 
 F64 = np.float64
-SE = scenario.shipped("single_event")
+# the report of studies run at 0.5 ms with the phasor coupling (the synthetic tables below)
+PHASOR = {"step": 5e-4, "extrapolation": "phasor"}
+SE = scenario.shipped("single_event").with_changes(**PHASOR, decimation=10)
 RS = scenario.shipped("restoration").with_changes(
+    **PHASOR,
+    decimation=20,
     stop_time=55.0,
     operations=tuple(o for o in scenario.shipped("restoration").operations if o.time < 55.0),
 )
@@ -168,7 +172,7 @@ def report(tmp_path):
     table_vi = _table(TABLE_VI)
     ratios = _ratios(failed_at=(E_VALUES[0], D_VALUES[2]))
     s = _summary(ratios)
-    reproduce_report.write_report(tmp_path, s, table_v, table_vi, ratios, RS)
+    reproduce_report.write_report(tmp_path, s, table_v, table_vi, ratios, RS, se=SE)
     return (tmp_path / "report.md").read_text()
 
 
@@ -285,7 +289,7 @@ def test_a_jacobi_run_without_extrapolation_is_said_so(tmp_path):
     table_v, table_vi, ratios = _table(TABLE_V), _table(TABLE_VI), _ratios()
     s = _summary(ratios)
     rs = RS.with_changes(ordering="jacobi", extrapolation="none", step=0.001)
-    reproduce_report.write_report(tmp_path, s, table_v, table_vi, ratios, rs)
+    reproduce_report.write_report(tmp_path, s, table_v, table_vi, ratios, rs, se=SE)
     head = (tmp_path / "report.md").read_text().split("## Table V")[0]
     assert "restoration scenario: step 1 ms, Jacobi ordering, no input extrapolation" in head
     assert "single-event study: step 0.5 ms, feedthrough ordering, phasor" in head
@@ -457,7 +461,7 @@ def report_dir(tmp_path):
     ratios = _ratios(failed_at=(E_VALUES[0], D_VALUES[2]))
     s = _summary(ratios)
     s["mgcosim"] = {"version": "9.9.9", "code_sha256": "c0de" * 16}
-    reproduce_report.write_report(tmp_path, s, table_v, _table(TABLE_VI), ratios, RS)
+    reproduce_report.write_report(tmp_path, s, table_v, _table(TABLE_VI), ratios, RS, se=SE)
     return tmp_path, figures
 
 
