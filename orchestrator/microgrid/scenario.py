@@ -292,7 +292,9 @@ class Scenario:
             communication=Link.from_dict("communication", data.get("communication", {})),
             disturbance=Disturbance.from_dict("disturbance", data.get("disturbance", {})),
             ffc=FfcDesign.from_dict("ffc", data.get("ffc", {})),
-            decimation=int(_number("decimation", data.get("decimation", DEFAULT_DECIMATION), 1, integer=True)),
+            decimation=int(
+                _number("decimation", data.get("decimation", DEFAULT_DECIMATION), 1, integer=True)
+            ),
             record=tuple(record),
             extrapolation=extrapolation,
             engine=engine,

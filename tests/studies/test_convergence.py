@@ -54,9 +54,7 @@ def _scenario(case: int) -> scenario.Scenario:
     first = base.operations[0]
     assert (first.switch, first.action) == ("TSW4", "close")
     op = Operation(time=T_OP, switch=first.switch, action=first.action, ffc=first.ffc)
-    return base.with_changes(
-        case=case, stop_time=STOP, operations=(op,), extrapolation="phasor"
-    )
+    return base.with_changes(case=case, stop_time=STOP, operations=(op,), extrapolation="phasor")
 
 
 def _steps() -> list[float]:
