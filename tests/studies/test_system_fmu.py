@@ -41,7 +41,7 @@ from orchestrator.microgrid import scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 SINGLE_EVENT = ROOT / "scenarios" / "single_event.toml"
-H_IMPORTER = 0.01  # the importers' own step: 20 internal steps of 0.5 ms
+H_IMPORTER = 0.01  # the importers' own step: 8 internal steps of 1.25 ms
 F0 = 60.0  # sup.f_coi is in pu of f0: differences are compared in Hz
 
 
@@ -308,6 +308,21 @@ def replace_line(prefix: str, new: str):
     return lambda t: t.replace(first(t, prefix), new)
 
 
+#: the internal step these cases' messages name (the description's step, given explicitly)
+STEP_05 = replace_line("step ", "step 0.0005")
+
+
+def both(*changes):
+    """Several changes of the description, in order."""
+
+    def change(t: str) -> str:
+        for c in changes:
+            t = c(t)
+        return t
+
+    return change
+
+
 def drop_unit(name: str):
     return lambda t: "\n".join(x for x in t.splitlines() if not x.startswith(f"unit {name} "))
 
@@ -326,7 +341,7 @@ BAD = {
         "delay = -0.1 must be >= 0",
     ),
     "delay not a multiple of h": (
-        replace_line(OMEGA, "connect sg1 omega sup omega[1] 0.0007 0.0"),
+        both(STEP_05, replace_line(OMEGA, "connect sg1 omega sup omega[1] 0.0007 0.0")),
         "delay = 0.00069999999999999999 is not a multiple of step = 0.00050000000000000001",
     ),
     "Real wired to Boolean": (
@@ -409,6 +424,7 @@ def test_a_reset_before_initialization_calls_no_unit_out_of_order(unzipped):
 
 
 def test_a_step_that_is_not_a_multiple_of_h_is_refused(unzipped):
+    edit(unzipped, STEP_05)  # the internal step h = 0.5 ms
     fmu = Logged(unzipped)
     assert fmu.instantiate()
     f = fmu.fmu
