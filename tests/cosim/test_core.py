@@ -56,7 +56,7 @@ def test_the_core_grid_is_the_python_grid(t0, t1, h, extra):
 
 
 def test_the_fmu_floor_is_measured():
-    scn = scenario.shipped("flat").with_changes(stop_time=1.0, record=("sup.df",))
+    scn = scenario.shipped("flat").with_changes(stop_time=1.0, record=("sup.df",), step=5e-4)
     system = microgrid.build(scn, None)
     m = microgrid.make_master(system, scn)
     m.profile = True
@@ -130,9 +130,10 @@ def test_a_unit_that_cannot_be_loaded_is_named(tmp_path):
 
 
 def engine_case(tmp_path: Path, name: str, bad_at: float | None):
-    """A short microgrid run as the engine describes it, and its in-process result."""
+    """A short microgrid run as the engine describes it, and its in-process result (at
+    0.5 ms, with the scenario's coupling)."""
     base = scenario.shipped("restoration")
-    scn = base.with_changes(stop_time=0.3, operations=(), decimation=4)
+    scn = base.with_changes(stop_time=0.3, operations=(), decimation=4, step=5e-4)
     system = microgrid.build(scn, None)
     events = list(system.events)
     if bad_at is not None:
@@ -141,9 +142,11 @@ def engine_case(tmp_path: Path, name: str, bad_at: float | None):
     result = m.run(scn.stop_time, events)
     grid = time_grid(0.0, scn.stop_time, scn.step, [e.time for e in events])
     tables = [(s, grid, core._signal_values(s, grid)) for s in system.signals]
+    c = microgrid.coupling(system, scn)
     text, blob = core.describe(
         system.components, system.connections, scn.step, scn.ordering, system.record,
-        scn.decimation, tables, microgrid.rotating_inputs(system), events, 0.0, scn.stop_time,
+        scn.decimation, tables, c["rotating_inputs"], events, 0.0, scn.stop_time,
+        extrapolation=c["extrapolation"], extrapolated_inputs=c["extrapolated_inputs"],
     )  # fmt: skip
     (tmp_path / f"{name}.txt").write_text(text)
     (tmp_path / f"{name}.bin").write_bytes(blob)

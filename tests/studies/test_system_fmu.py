@@ -533,7 +533,8 @@ def mutate(text: str, rng: random.Random) -> bytes:
 
 def test_fuzzed_system_descriptions_never_crash_under_sanitizers(unzipped, tmp_path):
     exe = sanitized_driver(tmp_path)
-    good = (unzipped / "resources" / "system.txt").read_text()
+    # the internal step the driver's 0.5 ms importer step is a multiple of
+    good = STEP_05((unzipped / "resources" / "system.txt").read_text())
     guid = read_model_description(str(unzipped / "modelDescription.xml")).guid
     rng = random.Random(20261215)
     cases = []
