@@ -50,7 +50,7 @@ def test_single_event_case1_with_delay():
     # TSW4 closes at 5 s, SSW1 opens at 15 s; their FFCs arrive dT_d = 0.2 s later (5.2 s,
     # 15.2 s): 16 s hold both deliveries
     scn = scenario.shipped("single_event").with_changes(
-        case=1, communication__delay=0.2, stop_time=16.0
+        case=1, communication__delay=0.2, stop_time=16.0, step=5e-4
     )
     system = microgrid.build(scn, ffc.sets_for(scn))
     assert sorted({round(e.time, 6) for e in system.events}) == [5.0, 5.2, 15.0, 15.2]
@@ -71,7 +71,11 @@ def test_the_fmi3_units_give_the_fmi2_run_of_the_single_event_study(engine):
     arrays of the Supervisor) against the FMI 2.0 builds: COI frequency within 1e-9 Hz.  The
     compiled engine runs the whole study (25 s: TSW4 closes at 5 s, SSW1 opens at 15 s, each
     with its FFC); the Python engine, 3x slower on the FMI 3.0 units, its first 6 s."""
-    base = scenario.shipped("single_event").with_changes(case=1, engine=engine)
+    # the phasor coupling: only the DGs' voltages through Intermediate Update (the default
+    # coupling's FMI 3.0 runs: tests/studies/test_coupling.py)
+    base = scenario.shipped("single_event").with_changes(
+        case=1, engine=engine, extrapolation="phasor"
+    )
     scn = base if engine == "compiled" else base.with_changes(
         stop_time=6.0, operations=base.operations[:1]
     )  # fmt: skip
@@ -123,7 +127,9 @@ def test_restoration_case1_with_jitter_and_loss():
 def test_a_run_that_fails_midway(tmp_path):
     # bad data from 5.25 s on (a NaN load scale): the Network refuses it in the plan's set
     base = scenario.shipped("single_event")
-    scn = base.with_changes(case=2, stop_time=6.0, operations=base.operations[:1])
+    scn = base.with_changes(
+        case=2, stop_time=6.0, operations=base.operations[:1], step=5e-4, decimation=10
+    )
     system = microgrid.build(scn, None)
     system.signals = [Signal("net", "load_scale", lambda t: 1.0 if t < 5.25 else math.nan)]
     results = {}

@@ -282,9 +282,11 @@ def fmi2_system(tp_fmus, tmp_path) -> Path:
 
 def project_system(tmp_path) -> Path:
     """The project's single-event study exported by ``mgcosim ssp export``, its switch
-    operation moved from 5 s to 0.2 s (events.json is ours, not SSP) to keep the test short."""
+    operation moved from 5 s to 0.2 s (events.json is ours, not SSP) to keep the test short;
+    at the step 0.5 ms, given explicitly (the comparison was measured there)."""
     out = tmp_path / "single_event"
-    assert main(["ssp", "export", str(out), "--scenario", str(SINGLE_EVENT)]) == 0
+    args = ["ssp", "export", str(out), "--scenario", str(SINGLE_EVENT), "--step", "0.0005"]
+    assert main(args) == 0
     events = json.loads((out / "events.json").read_text())
     assert [(e["time"], e["variable"]) for e in events] == [(5.0, "sw[11]"), (15.0, "sw[1]")]
     (out / "events.json").write_text(json.dumps([dict(events[0], time=0.2)]))

@@ -120,3 +120,24 @@ def test_the_engines_agree_on_the_microgrid(fmi_version):
     print(f"FMI {fmi_version}.0 units: max |python - compiled| = {diff:.3g} over {a.shape}")
     assert diff <= 1e-12
     assert 60.0 - 60.0 * a["sup.f_coi"].min() > 0.02  # the operation moves it
+
+
+def test_the_fmi3_units_give_the_fmi2_run_with_the_default_coupling():
+    """The FMI 3.0 builds take every extrapolated input (the DGs' voltages and dFR, the
+    Supervisor's speeds) through Intermediate Update and give the FMI 2.0 builds' run
+    (fmi2SetRealInputDerivatives): COI frequency within 1e-9 Hz."""
+    base = scenario.load(ROOT / "scenarios" / "single_event.toml")
+    first = base.operations[0]
+    op = Operation(time=T_OP, switch=first.switch, action=first.action, ffc=first.ffc)
+    runs = {}
+    for v in (2, 3):
+        scn = base.with_changes(case=1, stop_time=STOP, operations=(op,), fmi_version=v)
+        system = builder.build(scn, ffc.sets_for(scn))
+        runs[v] = builder.make_master(system, scn).run(STOP, system.events)
+        assert runs[v].ok, runs[v].error
+    f2, f3 = (60.0 * runs[v].data["sup.f_coi"].to_numpy() for v in (2, 3))
+    err = float(np.max(np.abs(f3 - f2)))
+    print(f"FMI 3.0 vs FMI 2.0 units, derotated: max |df_coi| = {err:.3g} Hz")
+    assert err <= 1e-9
+    counts = runs[3].counts
+    assert counts["sg1"]["intermediate_updates"] > 0 and counts["sup"]["intermediate_updates"] > 0
