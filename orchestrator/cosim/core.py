@@ -47,7 +47,7 @@ import numpy as np
 from orchestrator.cosim import fmus
 from orchestrator.cosim.delays import LinkModel
 from orchestrator.cosim.fmi import _parse_start
-from orchestrator.cosim.results import ResultWriter
+from orchestrator.cosim.results import ColumnMap, ResultWriter
 from orchestrator.cosim.system import (
     Component,
     Connection,
@@ -760,6 +760,7 @@ def run_compiled(
     chunk_rows: int | None = None,
     extrapolation: str = "rotation",
     extrapolated_inputs: Sequence[ExtrapolatedInput] = (),
+    column_map: ColumnMap | None = None,
 ) -> Result:
     """Run a system with the compiled core (what ``Master(engine="compiled").run`` does).
 
@@ -822,7 +823,7 @@ def run_compiled(
         bar = None
         # the grid's length before start: walking the grid resets the core's step pointer
         n_steps = core.n_points() - 1 if progress else 0
-        writer = ResultWriter(cols, out, chunk_rows)
+        writer = ResultWriter(cols, out, chunk_rows, column_map)
         core.set_row_capacity(writer.chunk_rows)
         rc = core.start()
         t_loop = _time.perf_counter()

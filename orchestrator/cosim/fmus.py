@@ -194,7 +194,7 @@ def intermediate_update_inputs(fmu: str | os.PathLike) -> tuple[str, ...]:
     Examples
     --------
     >>> intermediate_update_inputs("SynchronousGenerator")
-    ('V_re', 'V_im')
+    ('V_re', 'V_im', 'dFR')
     >>> intermediate_update_inputs("Network")
     ()
     """

@@ -60,7 +60,7 @@ from orchestrator.cosim import core
 from orchestrator.cosim.delays import DelayLine
 from orchestrator.cosim.extrapolation import METHODS, Extrapolation
 from orchestrator.cosim.fmi import Unit2, Unit3, Writer, open_unit
-from orchestrator.cosim.results import ResultWriter
+from orchestrator.cosim.results import ColumnMap, ResultWriter
 from orchestrator.cosim.system import (
     Component,
     Connection,
@@ -288,6 +288,9 @@ class Master:
     notes : dict, optional
         Copied into every :class:`Result` (counts the system's builder reports, for
         example deliveries dropped because they arrive after the stop time).
+    column_map : ColumnMap, optional
+        Renamed and derived columns of the results
+        (:class:`~orchestrator.cosim.results.ColumnMap`), in both engines.
     profile : bool
         Time every FMU call (compiled engine): :attr:`Result.profile` holds the "FMU floor".
     record_point : {"mixed", "before-inputs", "after-inputs"}
@@ -325,6 +328,7 @@ class Master:
         record_point: str = "mixed",
         extrapolation: str = "rotation",
         extrapolated_inputs: Sequence[ExtrapolatedInput] = (),
+        column_map: ColumnMap | None = None,
     ):
         if engine not in ENGINES:
             raise ValueError(f"engine = {engine!r} must be one of {ENGINES}")
@@ -339,6 +343,7 @@ class Master:
         self.extrapolated_inputs = list(extrapolated_inputs)
         self.engine = engine
         self.notes = dict(notes or {})
+        self.column_map = column_map
         self.profile = bool(profile)
         if not (math.isfinite(step) and step > 0):
             raise ValueError(f"step = {step!r} must be finite and > 0")
@@ -684,6 +689,7 @@ class Master:
                 chunk_rows=chunk_rows,
                 extrapolation=self.extrapolation,
                 extrapolated_inputs=self.extrapolated_inputs,
+                column_map=self.column_map,
             )
         else:
             result = self._run_python(stop_time, events, start_time, out, chunk_rows)
@@ -758,7 +764,7 @@ class Master:
         grid = time_grid(start_time, stop_time, self.step, [e.time for e in events])
         recorded = record_mask(grid, start_time, self.step, self.decimation)
         cols = [f"{c}.{v}" for c, v in self._record_list()]
-        writer = ResultWriter(cols, out, chunk_rows)
+        writer = ResultWriter(cols, out, chunk_rows, self.column_map)
         cap = max(1, min(writer.chunk_rows, int(recorded.sum())))
         rows = np.full((cap, len(cols)), np.nan)
         times = np.full(cap, np.nan)

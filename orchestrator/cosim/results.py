@@ -33,13 +33,15 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 __all__ = [
+    "ColumnMap",
     "RESULTS_FILE",
     "CSV_FILE",
     "CHUNK_BYTES",
@@ -98,6 +100,37 @@ def _schema(columns: Sequence[str]):
     return pa.Schema.from_pandas(empty, preserve_index=False)
 
 
+@dataclass(frozen=True)
+class ColumnMap:
+    """What a results file holds beyond the recorded columns as the engines read them.
+
+    Parameters
+    ----------
+    rename : mapping of str to str
+        A recorded column's name in the file (``component.variable`` of a unit's own
+        variable to the name the caller's domain gives it); the others keep theirs.
+    derived : sequence of (name, source, factor)
+        Columns appended to every row: ``factor`` times the recorded column ``source``
+        (by its recorded name), for example a frequency in Hz beside its per-unit value.
+    """
+
+    rename: Mapping[str, str] = field(default_factory=dict)
+    derived: Sequence[tuple[str, str, float]] = ()
+
+    def names(self, recorded: Sequence[str]) -> list[str]:
+        """The file's columns for these recorded ones: renamed, then the derived ones."""
+        return [self.rename.get(c, c) for c in recorded] + [d[0] for d in self.derived]
+
+    def sources(self, recorded: Sequence[str]) -> list[tuple[int, float]]:
+        """(index in the recorded columns, factor) of each derived column."""
+        out = []
+        for name, source, factor in self.derived:
+            if source not in recorded:
+                raise ValueError(f"derived column {name}: its source {source!r} is not recorded")
+            out.append((list(recorded).index(source), float(factor)))
+        return out
+
+
 class ResultWriter:
     """Recorded rows, chunk by chunk, to ``results.parquet`` (or kept in memory).
 
@@ -113,6 +146,9 @@ class ResultWriter:
     chunk_rows : int, optional
         The most rows an engine hands over at once (default :func:`chunk_rows_for` of the
         columns).
+    column_map : ColumnMap, optional
+        Renamed and derived columns of the file (and of :meth:`frame`); the engines append
+        rows of the recorded columns only.
 
     Attributes
     ----------
@@ -125,9 +161,16 @@ class ResultWriter:
     """
 
     def __init__(
-        self, columns: Sequence[str], out: str | Path | None = None, chunk_rows: int | None = None
+        self,
+        columns: Sequence[str],
+        out: str | Path | None = None,
+        chunk_rows: int | None = None,
+        column_map: ColumnMap | None = None,
     ):
-        self.columns = list(columns)
+        self.recorded = list(columns)
+        column_map = column_map or ColumnMap()
+        self.columns = column_map.names(self.recorded)
+        self._derived = column_map.sources(self.recorded)
         self.chunk_rows = int(chunk_rows) if chunk_rows else chunk_rows_for(len(self.columns))
         if self.chunk_rows < 1:
             raise ValueError(f"chunk_rows = {chunk_rows!r} must be >= 1")
@@ -166,13 +209,16 @@ class ResultWriter:
         n = len(times)
         if self._closed:
             raise ValueError("the result writer is closed")
-        if values.shape != (n, len(self.columns)):
+        if values.shape != (n, len(self.recorded)):
             raise ValueError(
                 f"a chunk of {n} times has values of shape {values.shape}, not "
-                f"({n}, {len(self.columns)})"
+                f"({n}, {len(self.recorded)})"
             )
         if n == 0:
             return
+        if self._derived:
+            extra = [values[:, j] * factor for j, factor in self._derived]
+            values = np.column_stack([values, *extra])
         t = time.perf_counter()
         if self._out is None:
             self._kept.append((np.array(times, dtype=np.float64), np.array(values, np.float64)))

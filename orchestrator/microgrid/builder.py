@@ -40,8 +40,8 @@ from orchestrator.cosim.master import (
     Result,
     RotatingInput,
     Signal,
-    write_result,
 )
+from orchestrator.cosim.results import ColumnMap
 from orchestrator.microgrid import network
 from orchestrator.microgrid.scenario import Scenario, ScenarioError
 
@@ -715,8 +715,11 @@ def coupling(system: System, scn: Scenario) -> dict:
 
 def make_master(system: System, scn: Scenario, progress: bool = False) -> Master:
     """The master for a built system, with the scenario's engine and input extrapolation
-    (:func:`coupling`); its results note the FFC deliveries dropped because they would
-    arrive after the stop time (``dropped_deliveries``)."""
+    (:func:`coupling`); its results carry the COI frequency in Hz beside ``sup.f_coi``
+    (:data:`F_COI_HZ`, when that is recorded) and note the FFC deliveries dropped because
+    they would arrive after the stop time (``dropped_deliveries``)."""
+    f_coi = ("sup", "f_coi") in [tuple(r) for r in system.record]
+    derived = [(F_COI_HZ, "sup.f_coi", system.model.f_hz)] if f_coi else []
     return Master(
         system.components,
         system.connections,
@@ -728,6 +731,7 @@ def make_master(system: System, scn: Scenario, progress: bool = False) -> Master
         progress=progress,
         notes={"dropped_deliveries": system.dropped_deliveries},
         engine=scn.engine,
+        column_map=ColumnMap(derived=derived),
         **coupling(system, scn),
     )
 
@@ -736,19 +740,10 @@ def build_and_run(
     scn: Scenario, out: Path | None = None, progress: bool = False, ffc_sets=None
 ) -> Result:
     """Build one scenario (:func:`build`) and run it with its master (:func:`make_master`);
-    ``out`` receives results.parquet (and error.json).
-
-    The results carry, beside the recorded variables, the COI frequency in Hz
-    (:data:`F_COI_HZ`, when ``sup.f_coi`` is recorded).
-    """
+    ``out`` receives results.parquet as the run goes (and error.json)."""
     system = build(scn, ffc_sets)
     timeline.mark("master start")
-    result = make_master(system, scn, progress).run(scn.stop_time, system.events)
-    if "sup.f_coi" in result.data:
-        result.data[F_COI_HZ] = result.data["sup.f_coi"] * system.model.f_hz
-    if out is not None:
-        write_result(result, out)
-    return result
+    return make_master(system, scn, progress).run(scn.stop_time, system.events, out=out)
 
 
 #: the former name of :func:`build_and_run` (the benchmarks call it)
