@@ -32,7 +32,7 @@ from orchestrator.analysis import mgmodel, responses
 from orchestrator.analysis.mgmodel import OperationModel, operation_model, power_flow_dpl
 from orchestrator.cosim import fmus, linearize, timeline
 from orchestrator.cosim.cache import ContentCache, file_digest, source_digest, versions
-from orchestrator.microgrid import builder, network
+from orchestrator.microgrid import builder, network, user_dg
 
 if TYPE_CHECKING:
     import control
@@ -172,11 +172,18 @@ def design(
     if not isinstance(p_tf, control.TransferFunction):
         p_tf = control.tf([float(p_of_s)], [1.0])
     roll = 1 / (t_h * _s_ + 1)
-    sgs = [{**sg, **dict(d.parameters)} for d in model.dgs if d.kind == "synchronous"]
-    igs = [{**ig, **dict(d.parameters)} for d in model.dgs if d.kind != "synchronous"]
-    # the prime mover and the IG as the FFC designer believes them: T_1g, T_Ei (1 + e)
-    t_hat = [responses.prime_mover(_s_, *(p[f"T{k}"] for k in range(1, 7)), e=error) for p in sgs]
-    v_hat = [responses.inverter(_s_, p["T_E"], e=error) for p in igs]
+    # the prime mover and the IG as the FFC designer believes them: T_1g, T_Ei (1 + e); a
+    # user's DG given by its power response: that response (user_dg.response)
+    t_hat, v_hat = [], []
+    for d in model.dgs:
+        own = user_dg.response(d, _s_, error)
+        if d.kind == "synchronous":
+            p = {**sg, **dict(d.parameters)}
+            tk = (p[f"T{k}"] for k in range(1, 7))
+            t_hat.append(responses.prime_mover(_s_, *tk, e=error) if own is None else own)
+        else:
+            p = {**ig, **dict(d.parameters)}
+            v_hat.append(responses.inverter(_s_, p["T_E"], e=error) if own is None else own)
     S = [
         control.minreal(a * (p_tf / ((t_l * _s_ + 1) * t) * roll), verbose=False)
         for a, t in zip(alpha, t_hat, strict=True)

@@ -230,6 +230,13 @@ def operation_model(
     D_L = D_L[np.ix_(keep, keep)]
 
     units = microgrid.dg_units(model, pf, case)
+    for d in model.dgs:
+        if d.fmu is not None and not d.fmu.kind_model:
+            raise OperationError(
+                f"operation {label!r}: {d.name} is a user's FMU given by its power response; "
+                "the network load model linearizes every DG as its kind (give the DG a kind, "
+                'or use ffc.load_model = "static" or "nominal")'
+            )
     lins = [_linearized_dg(kind, tuple(sorted(start.items()))) for _, kind, start in units]
     nx = [lin.A.shape[0] for lin in lins]
     n_x, n_v = sum(nx), 2 * len(sel)
@@ -349,6 +356,14 @@ def droop_shares(model, case: int = 2) -> np.ndarray:
     """
     gains = []
     for d in model.dgs:
+        if d.fmu is not None and not d.fmu.kind_model:  # a user's DG: the file's droop
+            if d.fmu.droop is None:
+                raise OperationError(
+                    f"{d.name}: the power flows after an operation share the load by droop: "
+                    "give its response a droop (response = { ..., droop = ... })"
+                )
+            gains.append(d.s_rated_mva / d.fmu.droop)
+            continue
         kind, name = (
             ("SynchronousGenerator", "m") if d.kind == "synchronous" else ("InverterGenerator", "n")
         )

@@ -42,7 +42,7 @@ from orchestrator.cosim.master import (
     Signal,
 )
 from orchestrator.cosim.results import ColumnMap
-from orchestrator.microgrid import network
+from orchestrator.microgrid import network, user_dg
 from orchestrator.microgrid.scenario import Scenario, ScenarioError
 
 __all__ = [
@@ -100,6 +100,8 @@ class System:
     #: arrive after the stop time), and how many of them arrive after it (dropped)
     deliveries: list[Delivery] = field(default_factory=list)
     dropped_deliveries: int = 0
+    #: the DGs whose unit is a user's FMU: component name -> its UserDG
+    user_dgs: dict = field(default_factory=dict)
 
 
 def operating_point(
@@ -347,7 +349,7 @@ def _norton(kind: str, dg: network.DG, s_base: float) -> tuple[float, float]:
     unit's rating, the system base and its parameter overrides (cached by the FMU file's
     content and those values)."""
     path = fmus.fmu_path(kind)
-    params = {"S_rated": float(dg.s_rated_mva), "S_base": float(s_base), **dict(dg.parameters)}
+    params = {"S_rated": float(dg.s_rated_mva), "S_base": float(s_base), **_own(dg, kind)}
     g, b = _NORTON_CACHE.get_or_compute(
         _norton_key(kind, params), lambda: _read_norton(path, params)
     )
@@ -391,6 +393,16 @@ def _norton_from_plain(d) -> tuple[float, float]:
 _NORTON_CACHE = ContentCache("norton-admittance", encode=list, decode=_norton_from_plain)
 
 
+def _own(dg: network.DG, kind: str) -> dict[str, float]:
+    """The DG's parameter overrides that the kind's FMU has (all of them for a built-in DG;
+    a user's FMU modelled as the kind may have others)."""
+    own = dict(dg.parameters)
+    if dg.fmu is None:
+        return own
+    known = fmus.start_values(kind, "parameter")
+    return {k: v for k, v in own.items() if k in known}
+
+
 def filter_parameters(model: network.NetworkModel, dg: network.DG) -> dict[str, float]:
     """An IG's filter ``R_f``, ``L_f`` (ohm, henry referred to the network's voltage) that
     keep Table II's per-unit impedance on the unit's own rating at the network's frequency.
@@ -421,7 +433,10 @@ def dg_units(model: network.NetworkModel, pf: network.PowerFlowResult, case: int
     base ``V_base``, to which its filter R_f, L_f are referred), with the unit's own
     parameter overrides (``DG.parameters``, from a microgrid file) and then the case's
     parameters (Table IV).  An IG's filter keeps Table II's per-unit impedance on its
-    rating (:func:`filter_parameters`) unless the unit's overrides give it.
+    rating (:func:`filter_parameters`) unless the unit's overrides give it.  A user's DG
+    FMU (``DG.fmu``) modelled as a kind gets these values of the kind (its FMU takes those
+    it declares, :func:`orchestrator.microgrid.user_dg.unit_start`); one with its own
+    response gets the contract's values and its overrides only.
 
     Raises
     ------
@@ -457,10 +472,15 @@ def dg_units(model: network.NetworkModel, pf: network.PowerFlowResult, case: int
             "V_re": float(v.real),
             "V_im": float(v.imag),
             "f0": model.f_hz,
+        }
+        if dg.fmu is not None and not dg.fmu.kind_model:
+            out.append((name, kind, start | dict(dg.parameters)))
+            continue
+        start |= {
             **({"V_base": model.v_base_kv} if kind == "InverterGenerator" else {}),
             **filter_parameters(model, dg),
             **MICROGRID_PARAMETERS.get(kind, {}),
-            **dict(dg.parameters),
+            **_own(dg, kind),
             **CASE_PARAMETERS[case].get(kind, {}),
         }
         out.append((name, kind, start))
@@ -518,16 +538,24 @@ def build(scn: Scenario, ffc_sets=None) -> System:
     sg: list[str] = []
     ig: list[str] = []
     g_n, b_n = [], []
+    users: dict[str, user_dg.UserDG] = {}
+    unit_of: dict[str, network.DG] = {}
     for k, (name, kind, start) in enumerate(dg_units(model, pf, scn.case)):
-        dg = model.dgs[k]
+        dg = unit_of[name] = model.dgs[k]
         (sg if kind == "SynchronousGenerator" else ig).append(name)
-        comps.append(Component(name, unit_fmu(model, kind, scn.fmi_version), start))
-        g, b = _norton(kind, dg, model.s_base_mva)
+        if dg.fmu is None:
+            comps.append(Component(name, unit_fmu(model, kind, scn.fmi_version), start))
+            g, b = _norton(kind, dg, model.s_base_mva)
+        else:  # a user's FMU: its own names, the start values it declares, its G_N, B_N
+            users[name] = dg.fmu
+            comps.append(Component(name, Path(dg.fmu.path), user_dg.unit_start(dg, start)))
+            g, b = user_dg.norton(dg.fmu, comps[-1].start)
         g_n.append(g)
         b_n.append(b)
         for part in ("re", "im"):
-            conns.append(Connection(name, f"I_{part}", "net", _indexed(f"I_{part}", k + 1)))
-            conns.append(Connection("net", _indexed(f"V_{part}", k + 1), name, f"V_{part}"))
+            i_k, v_k = user_dg.terminal(dg, f"I_{part}"), user_dg.terminal(dg, f"V_{part}")
+            conns.append(Connection(name, i_k, "net", _indexed(f"I_{part}", k + 1)))
+            conns.append(Connection("net", _indexed(f"V_{part}", k + 1), name, v_k))
     i_n = network.norton_currents(model, pf, g_n, b_n)
     net_start = {}
     for k in range(len(model.dgs)):
@@ -544,10 +572,12 @@ def build(scn: Scenario, ffc_sets=None) -> System:
 
     sup_start: dict = {**supervisor_parameters(model), **case.get("Supervisor", {})}
     for g, name in enumerate(sg, start=1):
-        conns.append(Connection(name, "omega", "sup", _indexed("omega", g)))
-        conns.append(Connection("sup", _indexed("dFR_sg", g), name, "dFR"))
+        omega, dfr = (user_dg.terminal(unit_of[name], v) for v in ("omega", "dFR"))
+        conns.append(Connection(name, omega, "sup", _indexed("omega", g)))
+        conns.append(Connection("sup", _indexed("dFR_sg", g), name, dfr))
     for i, name in enumerate(ig, start=1):
-        conns.append(Connection("sup", _indexed("dFR_ig", i), name, "dFR"))
+        dfr = user_dg.terminal(unit_of[name], "dFR")
+        conns.append(Connection("sup", _indexed("dFR_ig", i), name, dfr))
     comps.append(Component("sup", unit_fmu(model, "Supervisor", scn.fmi_version), sup_start))
 
     # switch operations: exact-time Boolean events on the Network
@@ -560,6 +590,7 @@ def build(scn: Scenario, ffc_sets=None) -> System:
 
     signals = _disturbance_signals(scn, model)
     system = System(comps, conns, events, signals, [], model, pf, states, sg, ig)
+    system.user_dgs = users
     if scn.case == 1:
         if ffc_sets is None and any(op.ffc for op in scn.operations):
             raise ScenarioError(
@@ -572,6 +603,8 @@ def build(scn: Scenario, ffc_sets=None) -> System:
         system.record = [tuple(r.split(".", 1)) for r in scn.record]
     else:
         system.record = DEFAULT_RECORD(model, sg, ig)
+    # a user's DG: its FMU's names; the default record leaves out what the FMU lacks
+    system.record = user_dg.mapped_record(system.record, users, keep_missing=bool(scn.record))
     timeline.mark("system built")
     return system
 
@@ -654,11 +687,16 @@ def _disturbance_signals(scn: Scenario, model: network.NetworkModel) -> list[Sig
 
 def rotating_inputs(system: System) -> list[RotatingInput]:
     """Every DG's terminal voltage turns with the COI frequency deviation within a step (at
-    the network's nominal frequency)."""
-    return [
-        RotatingInput(name, "V_re", "V_im", ("sup", "df"), 2 * np.pi * system.model.f_hz)
-        for name in system.sg + system.ig
-    ]
+    the network's nominal frequency); a user's DG FMU only if it can take it
+    (``UserDG.rotating``)."""
+    out = []
+    for name in system.sg + system.ig:
+        user = system.user_dgs.get(name)
+        if user is not None and not user.rotating:
+            continue  # a user's FMU that takes no input derivatives: its inputs are held
+        v_re, v_im = (user.name(v) if user else v for v in ("V_re", "V_im"))
+        out.append(RotatingInput(name, v_re, v_im, ("sup", "df"), 2 * np.pi * system.model.f_hz))
+    return out
 
 
 def supervisor_sample_period(system: System) -> float | None:
@@ -731,7 +769,8 @@ def make_master(system: System, scn: Scenario, progress: bool = False) -> Master
         progress=progress,
         notes={"dropped_deliveries": system.dropped_deliveries},
         engine=scn.engine,
-        column_map=ColumnMap(derived=derived),
+        # a user's DG's columns by the contract's names
+        column_map=ColumnMap(rename=user_dg.result_columns(system.user_dgs), derived=derived),
         **coupling(system, scn),
     )
 

@@ -38,6 +38,9 @@ Every field::
     s_rated_mva = 25.0
     mode = "PV"                              # optional: IG "PQ" (default) or "PV"; SG "PV"
     parameters = { H = 4.0 }                 # optional FMU parameter overrides
+    # fmu = "my_dg.fmu"                      # a DG FMU of your own beside the kind (or with
+    #                                        # role and response instead), variables = {...}:
+    #                                        # orchestrator/microgrid/user_dg.py
 
     [[switch]]
     name = "S1"                              # a pandapower switch by name, or
@@ -107,6 +110,7 @@ from pathlib import Path
 from typing import Any
 
 from orchestrator.cosim.files import read_toml
+from orchestrator.microgrid import user_dg
 from orchestrator.microgrid.network import (
     DG,
     Branch,
@@ -135,7 +139,7 @@ _FMU_KIND = {"SG": "SynchronousGenerator", "IG": "InverterGenerator"}
 _BUILDER_SET = ("S_rated", "S_base", "P0", "Q0", "V0", "theta0", "f0", "V_base", "V_re", "V_im")
 _TOP_KEYS = {"name", "description", "network", "dg", "switch", "fault", "area"}
 _NETWORK_KEYS = {"file", "pandapower", "kwargs", "seed", "zip", "s_base_mva"}
-_DG_KEYS = {"name", "bus", "kind", "s_rated_mva", "mode", "parameters"}
+_DG_KEYS = {"name", "bus", "kind", "s_rated_mva", "mode", "parameters"} | user_dg.FIELDS
 _SWITCH_KEYS = {"name", "id", "element", "line", "from_bus", "to_bus", "length_km", "std_type"}
 _SWITCH_KEYS |= {"like", "kind", "closed"}
 _NEW_LINE_KEYS = ("from_bus", "to_bus", "length_km", "std_type", "like")
@@ -512,9 +516,10 @@ class _DGSpec:
     s_rated: float
     parameters: dict[str, float]
     where: str
+    fmu: user_dg.UserDG | None = None  # a user's DG FMU
 
 
-def _dgs(doc: dict, net, buses: dict) -> list[_DGSpec]:
+def _dgs(doc: dict, net, buses: dict, base_dir: Path) -> list[_DGSpec]:
     from orchestrator.cosim import fmus
 
     out: list[_DGSpec] = []
@@ -523,7 +528,7 @@ def _dgs(doc: dict, net, buses: dict) -> list[_DGSpec]:
         w = _entry("dg", k, name)
         _check_keys(d, _DG_KEYS, w)
         for req in ("bus", "kind", "s_rated_mva"):
-            if req not in d:
+            if req not in d and not (req == "kind" and "fmu" in d):
                 raise _fail(w, f"{req} is missing", "every DG needs bus, kind and s_rated_mva")
         if not _NAME_RE.fullmatch(name):
             raise _fail(
@@ -536,21 +541,30 @@ def _dgs(doc: dict, net, buses: dict) -> list[_DGSpec]:
             raise _fail(
                 f"{w} bus", f"{_bus(net, bus)} is out of service", "choose a bus in service"
             )
-        kind = str(d["kind"])
-        if kind not in KINDS:
-            raise _fail(f"{w} kind", f"{kind!r} is not a DG kind", "SG or IG")
+        if "kind" in d and str(d["kind"]) not in KINDS:
+            raise _fail(f"{w} kind", f"{d['kind']!r} is not a DG kind", "SG or IG")
+        user = _user_dg(d, base_dir, w)
+        kind = user.role if user else str(d["kind"])
         s = _number(d["s_rated_mva"], f"{w} s_rated_mva", "the rating in MVA, > 0")
         params = d.get("parameters", {})
         if not isinstance(params, dict):
             raise _fail(f"{w} parameters", "must be a table", "parameters = { name = number }")
         known = fmus.start_values(_FMU_KIND[kind], "parameter")
+        if user is not None:
+            known = dict.fromkeys(user.declared)
         clean: dict[str, float] = {}
         for p, v in params.items():
-            if p in _BUILDER_SET:
+            if p in _BUILDER_SET or (user and p in map(user.name, user_dg.BUILDER_SET)):
                 raise _fail(
                     f"{w} parameters.{p}",
                     "is set by the builder from the feeder and the operating point",
                     "give the rating as s_rated_mva; leave the others out",
+                )
+            if p not in known and user is not None:
+                raise _fail(
+                    f"{w} parameters.{p}",
+                    f"is not a parameter of {d['fmu']}",
+                    "see its modelDescription.xml",
                 )
             if p not in known:
                 raise _fail(
@@ -559,6 +573,12 @@ def _dgs(doc: dict, net, buses: dict) -> list[_DGSpec]:
                     f"see fmus/{_FMU_KIND[kind]}/model.toml",
                 )
             clean[p] = _number(v, f"{w} parameters.{p}", "a number", positive=False)
+        if user is not None and "mode" in d:
+            raise _fail(
+                f"{w} mode",
+                "is a setting of the built-in SG and IG FMUs",
+                "set the FMU's own parameters in parameters = { ... }",
+            )
         mode = d.get("mode", "PV" if kind == "SG" else "PQ")
         if kind == "SG" and mode != "PV":
             raise _fail(
@@ -588,7 +608,7 @@ def _dgs(doc: dict, net, buses: dict) -> list[_DGSpec]:
                         "is 0: without the integral the PI does not hold |V| in mode PV",
                         "leave K_iV out (Table II's 10 /s) or give it > 0",
                     )
-        out.append(_DGSpec(name, bus, kind, s, clean, w))
+        out.append(_DGSpec(name, bus, kind, s, clean, w, user))
     if not out:
         raise _fail("[[dg]]", "no DG", "a microgrid needs at least one SG")
     if not any(d.kind == "SG" for d in out):
@@ -599,6 +619,19 @@ def _dgs(doc: dict, net, buses: dict) -> list[_DGSpec]:
             'declare at least one DG with kind = "SG"',
         )
     return out
+
+
+def _user_dg(d: dict, base_dir: Path, where: str) -> user_dg.UserDG | None:
+    """A ``[[dg]]``'s own FMU checked against the terminal contract, or None."""
+    if "fmu" not in d:
+        if any(key in d for key in user_dg.FIELDS):
+            key = next(k for k in sorted(user_dg.FIELDS) if k in d)
+            raise _fail(f"{where} {key}", "belongs to a DG with an fmu", 'give fmu = "path.fmu"')
+        return None
+    try:
+        return user_dg.read(d, base_dir, where)
+    except user_dg.UserDGError as exc:
+        raise FeederError(str(exc)) from exc
 
 
 def _new_tie_lines(doc: dict, net, buses: dict, lines: dict) -> dict[int, int]:
@@ -802,7 +835,9 @@ def _areas(doc: dict, net, buses: dict, keep: set[int]) -> list[LoadArea]:
 # ------------------------------------------------------------------ the conversion
 
 
-def from_pandapower(net, doc: dict, where: str = "microgrid") -> Microgrid:
+def from_pandapower(
+    net, doc: dict, where: str = "microgrid", base_dir: str | Path = "."
+) -> Microgrid:
     """Turn a pandapower network and a microgrid description into the microgrid.
 
     Parameters
@@ -813,6 +848,8 @@ def from_pandapower(net, doc: dict, where: str = "microgrid") -> Microgrid:
         The parsed microgrid file (see the module docstring).
     where : str
         The file's name, the first part of every message.
+    base_dir : path-like
+        The file's folder: a DG's ``fmu`` path is relative to it.
 
     Returns
     -------
@@ -825,12 +862,12 @@ def from_pandapower(net, doc: dict, where: str = "microgrid") -> Microgrid:
         ``WHERE: ELEMENT: PROBLEM (WHAT TO DO)``.
     """
     try:
-        return _convert(net, doc)
+        return _convert(net, doc, Path(base_dir))
     except FeederError as exc:
         raise FeederError(f"{where}: {exc}") from exc
 
 
-def _convert(net, doc: dict) -> Microgrid:
+def _convert(net, doc: dict, base_dir: Path) -> Microgrid:
     _check_keys(doc, _TOP_KEYS, "top level")
     name = doc.get("name", "feeder")
     if not isinstance(name, str) or not _NAME_RE.fullmatch(name):
@@ -847,7 +884,7 @@ def _convert(net, doc: dict) -> Microgrid:
         net = copy.deepcopy(net)
     new_lines = _new_tie_lines(doc, net, buses, lines)
     lines = _lookup(net.line)
-    dg_specs = _dgs(doc, net, buses)
+    dg_specs = _dgs(doc, net, buses, base_dir)
 
     # the island: the DGs' voltage level without the upstream grid
     first = dg_specs[0]
@@ -890,7 +927,14 @@ def _convert(net, doc: dict) -> Microgrid:
             notes.append(f"{dg_of_bus[b]} replaces {_elem(net, 'ext_grid', i)} at {_bus(net, b)}")
 
     dgs = [
-        DG(d.name, f"b{d.bus}", KINDS[d.kind], d.s_rated, tuple(sorted(d.parameters.items())))
+        DG(
+            d.name,
+            f"b{d.bus}",
+            KINDS[d.kind],
+            d.s_rated,
+            tuple(sorted(d.parameters.items())),
+            fmu=d.fmu,
+        )
         for d in dg_specs
     ]
     s_base = float(netspec.get("s_base_mva", sum(d.s_rated_mva for d in dgs)))
@@ -1145,7 +1189,7 @@ def load(path: str | Path) -> Microgrid:
     except FeederError as exc:
         raise FeederError(f"{label}: {exc}") from exc
     doc = {"name": path.stem, **doc}
-    mg = from_pandapower(net, doc, label)
+    mg = from_pandapower(net, doc, label, path.parent)
     spec = doc["network"]
     mg.source = str(spec.get("file") or f"pandapower.networks.{spec['pandapower']}")
     return mg

@@ -7,8 +7,12 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from orchestrator.microgrid.user_dg import UserDG
 
 __all__ = [
     "S_BASE_MVA",
@@ -83,6 +87,9 @@ class DG:
     #: FMU parameter overrides (name, value) of this unit, e.g. from a microgrid file; not
     #: network data, so the resource file does not carry them
     parameters: tuple[tuple[str, float], ...] = ()
+    #: a user's own DG FMU (:mod:`orchestrator.microgrid.user_dg`) in place of the kind's;
+    #: ``kind`` is then its role.  Not network data either
+    fmu: UserDG | None = None
 
 
 @dataclass(frozen=True)
