@@ -250,3 +250,76 @@ def test_a_pythonfmu_dg_runs_in_the_microgrid_in_cases_1_and_2(tmp_path, pydg):
         print(f"pythonfmu DG as IG1, case {case}: df_pk {out[case]['df_pk']:.6g} Hz, "
               f"dPIG_rms {out[case]['dPIG_rms']:.4g} pu")  # fmt: skip
     assert out[1]["df_pk"] < 0.5 * out[2]["df_pk"]
+
+
+def test_a_variables_table_maps_the_fmu_s_own_names(tmp_path):
+    """The InverterGenerator FMU with its terminal variables renamed in modelDescription.xml
+    (the binary is the same: value references are unchanged), mapped back by ``variables``:
+    the run equals the kind's bit for bit, and the results use the contract's names."""
+    from orchestrator.analysis import ffc
+
+    renames = {"I_re": "Iout_re", "V_im": "Vt_im", "dFR": "p_sec", "P_IG": "P_out"}
+
+    def edit(text: str) -> str:
+        for old, new in renames.items():
+            text = text.replace(f'name="{old}"', f'name="{new}"')
+        return text
+
+    _edited_fmu(tmp_path / "renamed.fmu", edit)
+    table = ", ".join(f'{k} = "{v}"' for k, v in renames.items())
+    mg = _microgrid(tmp_path, f'fmu = "renamed.fmu"\nkind = "IG"\nvariables = {{ {table} }}\n')
+    runs = {}
+    for name, file in (("kind", CIGRE), ("fmu", mg)):
+        r = ffc.run_with_ffcs(_scenario(file, case=2, stop_time=6.0))
+        assert r.ok, r.error
+        runs[name] = r.data
+    assert "ig1.P_IG" in runs["fmu"] and "ig1.P_out" not in runs["fmu"]
+    pd.testing.assert_frame_equal(runs["fmu"], runs["kind"], check_exact=True)
+
+
+OWN = 'fmu = "PyDG.fmu"\nrole = "IG"\nresponse = {{ num = [1.0], den = {den}, droop = 0.1 }}\n'
+
+
+def test_a_dg_given_by_its_power_response(tmp_path, pydg):
+    """The pythonfmu DG with ``role = "IG"`` and its power response instead of a kind: the
+    FFC design takes (29) with that response.  Given as (20)'s coefficients 1/(s T_E + 1)
+    with T_E and n of Table II, the FFCs are those of the built-in IG's design (the static
+    load model: p = Delta P_L of two power flows shared by droop); another response gives
+    other FFCs; the network load model, which linearizes every DG as its kind, refuses it
+    by name; case 1 runs and its FFC cuts df_pk."""
+    from orchestrator.analysis import ffc, mgmodel
+    from orchestrator.microgrid import builder, metrics
+
+    models, sets, files = {}, {}, {}
+    for name, ig1 in (
+        ("kind", 'fmu = "PyDG.fmu"\nkind = "IG"\n'),
+        ("(20)", OWN.format(den="[0.03, 1.0]")),
+        ("slow", OWN.format(den="[0.3, 1.0]")),
+    ):
+        folder = tmp_path / name.strip("()")
+        folder.mkdir()
+        shutil.copy(pydg, folder / "PyDG.fmu")
+        mg = files[name] = _microgrid(folder, ig1)
+        scn = _scenario(mg, case=1, stop_time=12.0, ffc__load_model="static")
+        model = models[name] = builder.microgrid_of(scn)
+        start = builder.start_topology(model, scn.start_topology)
+        before, after = ffc.operation_states(model, start, scn.operations)[0]
+        sets[name] = ffc.design_coefficients(model, before, after, 1, "static")
+    for a, b in zip(sets["(20)"].H, sets["kind"].H, strict=True):
+        np.testing.assert_allclose(a[0], b[0], rtol=1e-12)
+        np.testing.assert_allclose(a[1], b[1], rtol=1e-12)
+    # 1 / v_i puts the response's denominator in the FFC's numerator
+    assert not np.allclose(sets["slow"].H[0][0], sets["kind"].H[0][0])
+    with pytest.raises(mgmodel.OperationError, match="IG1 is a user's FMU given by its power"):
+        ffc.design_coefficients(models["(20)"], before, after, 1, "network")
+    r = {
+        case: ffc.run_with_ffcs(
+            _scenario(files["(20)"], case=case, stop_time=12.0, ffc__load_model="static")
+        )
+        for case in (1, 2)
+    }
+    assert r[1].ok and r[2].ok, (r[1].error, r[2].error)
+    pk = {c: metrics.compute(r[c].data, f0=50.0, operations=[5.0])["df_pk"] for c in r}
+    print(f"pythonfmu DG by its response (static load model): df_pk case 1 {pk[1]:.6g} Hz, "
+          f"case 2 {pk[2]:.6g} Hz")  # fmt: skip
+    assert pk[1] < 0.5 * pk[2]
