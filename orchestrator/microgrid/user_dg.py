@@ -153,7 +153,9 @@ def read(d: dict, base_dir: Path, where: str) -> UserDG:
     path = (Path(base_dir) / label).resolve()
     w = f"{where} fmu"
     if not path.is_file():
-        raise _fail(w, f"{path} does not exist", "give the .fmu file's path relative to this file")
+        raise _fail(
+            w, f"{label} does not exist ({path})", "give the .fmu file's path relative to this file"
+        )
     try:
         info = describe(str(path))
     except ValueError as exc:
@@ -200,8 +202,8 @@ def _role(d: dict, where: str) -> tuple[str, bool]:
         raise _fail(
             where,
             "a DG with an fmu and no kind needs role and response",
-            'kind = "IG" (the FFC design uses the built-in IG\'s model), or role = "IG" and '
-            "response = { num = [...], den = [...] } (its power response to dFR)",
+            'kind = "IG" for the built-in IG\'s model in the FFC design, or role = "IG" and '
+            "response = { num = [...], den = [...] }, its power response to dFR",
         )
     role = d["role"]
     if role not in _ROLES:
@@ -236,14 +238,14 @@ def _check_contract(info, mapping: dict, role: str, label: str, w: str):
             raise _fail(
                 w,
                 f"{label} has no variable {own}{also}",
-                f"a DG FMU needs {var} ({' or '.join(term.causality)}, Real): name it so, or "
+                f"a DG FMU needs {var}, a Real {' or '.join(term.causality)}: name it so, or "
                 f'map it with variables.{var} = "<its name>"; see docs/feeders.md',
             )
         if el.kind != "Real":
             raise _fail(
                 w,
                 f"{label}: {own}{also} is {el.type}",
-                f"the contract's {var} is a Real (FMI 3.0 Float64)",
+                f"the contract's {var} is a Real, an FMI 3.0 Float64",
             )
         if el.size != 1:
             raise _fail(w, f"{label}: {own}{also} is an array", f"the contract's {var} is a scalar")
@@ -263,8 +265,8 @@ def _check_contract(info, mapping: dict, role: str, label: str, w: str):
             raise _fail(
                 w,
                 f"{label}: {got[var]} depends directly on {which}",
-                'the Norton current comes from the states only: declare dependencies="" '
-                "for it in the ModelStructure (the admittance that V drives is G_N, B_N)",
+                "the Norton current comes from the states only, V drives the admittance G_N, "
+                'B_N: declare dependencies="" for it in the ModelStructure',
             )
     return tuple(names)
 

@@ -80,12 +80,12 @@ def _feedthrough(text: str) -> str:
 
 
 BAD = {
-    "missing file": ('fmu = "none.fmu"\nkind = "IG"\n', None, "none.fmu does not exist"),
+    "missing file": ('fmu = "none.fmu"\nkind = "IG"\n', None, "fmu: none.fmu does not exist ("),
     "not an FMU": ('fmu = "dg.fmu"\nkind = "IG"\n', "garbage", "dg.fmu is not an FMU"),
     "missing variable": (
         'fmu = "dg.fmu"\nkind = "IG"\n',
         _variable("I_im", lambda s: s.replace('name="I_im"', 'name="I_imag"')),
-        "dg.fmu has no variable I_im (a DG FMU needs I_im (output, Real)",
+        "dg.fmu has no variable I_im (a DG FMU needs I_im, a Real output",
     ),
     "wrong type": (
         'fmu = "dg.fmu"\nkind = "IG"\n',
@@ -95,7 +95,7 @@ BAD = {
                 'variability="continuous"', 'variability="discrete"'
             ),
         ),
-        "dg.fmu: V_re is Integer (the contract's V_re is a Real",
+        "dg.fmu: V_re is Integer (the contract's V_re is a Real, an FMI 3.0 Float64)",
     ),
     "wrong causality": (
         'fmu = "dg.fmu"\nkind = "IG"\n',
@@ -224,7 +224,7 @@ def test_a_pythonfmu_dg_runs_in_the_microgrid_in_cases_1_and_2(tmp_path, pydg):
     """IG1 as a DG FMU of pythonfmu's (droop, first-order power response, a Norton
     admittance B_N = k B_f) beside ``kind = "IG"`` (the FFC design models it as the built-in
     IG): it starts in equilibrium (|df| <= 1e-9 Hz before the operation), its Norton
-    admittance is the Network's, and the FFC cuts df_pk."""
+    admittance is the Network's, the FFC cuts df_pk, and the two engines agree."""
     from orchestrator.analysis import ffc
     from orchestrator.microgrid import builder, metrics
 
@@ -246,6 +246,9 @@ def test_a_pythonfmu_dg_runs_in_the_microgrid_in_cases_1_and_2(tmp_path, pydg):
         assert flat <= 1e-9, f"case {case}: |df| = {flat:.3g} Hz before the operation"
         assert {"ig1.P_IG", "ig1.Q_IG", "ig1.f_meas"} <= set(r.data.columns)
         out[case] = metrics.compute(r.data, f0=50.0, operations=[scn.operations[0].time])
+        if case == 2:  # the Python engine hosts it too, to the last bit
+            ref = ffc.run_with_ffcs(scn.with_changes(engine="python"))
+            pd.testing.assert_frame_equal(r.data, ref.data, check_exact=True)
     for case in (1, 2):
         print(f"pythonfmu DG as IG1, case {case}: df_pk {out[case]['df_pk']:.6g} Hz, "
               f"dPIG_rms {out[case]['dPIG_rms']:.4g} pu")  # fmt: skip
