@@ -306,7 +306,7 @@ def _code_version() -> dict:
     numerical libraries (part of every design's cache key)."""
     return {
         "source": source_digest(
-            sys.modules[__name__], responses, mgmodel, builder, network, linearize, fmus
+            sys.modules[__name__], responses, mgmodel, builder, network, user_dg, linearize, fmus
         ),
         "versions": versions("control", "slycot", "numpy", "scipy", "fmpy"),
     }

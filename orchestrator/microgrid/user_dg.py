@@ -24,10 +24,11 @@ from __future__ import annotations
 
 import math
 import shutil
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from orchestrator.cosim.cache import ContentCache, file_digest
+from orchestrator.cosim.cache import ContentCache, file_digest, source_digest
 from orchestrator.cosim.units import describe
 
 __all__ = [
@@ -329,8 +330,9 @@ def unit_start(dg, start: dict) -> dict:
 
 def norton(unit: UserDG, start: dict) -> tuple[float, float]:
     """G_N, B_N (system pu) of a user's DG: read from its FMU after initialization with its
-    start values (:func:`unit_start`); cached by the file's content and those values."""
-    parts = ("user-dg norton", unit, sorted(start.items()))
+    start values (:func:`unit_start`); cached by the file's content, those values and the
+    code of this module."""
+    parts = ("user-dg norton", source_digest(sys.modules[__name__]), unit, sorted(start.items()))
     g, b = _NORTON_CACHE.get_or_compute(parts, lambda: _read_norton(unit, start))
     return g, b
 

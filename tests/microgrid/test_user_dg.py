@@ -326,3 +326,28 @@ def test_a_dg_given_by_its_power_response(tmp_path, pydg):
     print(f"pythonfmu DG by its response (static load model): df_pk case 1 {pk[1]:.6g} Hz, "
           f"case 2 {pk[2]:.6g} Hz")  # fmt: skip
     assert pk[1] < 0.5 * pk[2]
+
+
+def test_an_fmi3_dg_fmu_among_the_fmi2_units(tmp_path):
+    """IG1 as the project's FMI 3.0 InverterGenerator FMU beside the FMI 2.0 units: its
+    G_N, B_N read through FMI 3.0, the phasor extrapolation through Intermediate Update; case
+    1's COI frequency within 1e-9 Hz of the kind's FMI 2.0 run."""
+    from orchestrator.analysis import ffc
+    from orchestrator.microgrid import builder
+
+    path = fmus.fmu_path("InverterGenerator", 3)
+    mg = _microgrid(tmp_path, f'fmu = "{path}"\nkind = "IG"\n')
+    assert feeder.load(mg).model.dgs[2].fmu.rotating
+    runs = {}
+    for name, file in (("kind", CIGRE), ("fmu", mg)):
+        scn = _scenario(file, case=1, stop_time=6.0)
+        system = builder.build(scn, ffc.sets_for(scn))
+        ig1 = next(c for c in system.components if c.name == "ig1")
+        assert (Path(ig1.fmu) == path) == (name == "fmu")
+        assert "ig1" in {r.component for r in builder.rotating_inputs(system)}
+        r = ffc.run_with_ffcs(scn)
+        assert r.ok, r.error
+        runs[name] = r.data[builder.F_COI_HZ].to_numpy()
+    diff = float(np.max(np.abs(runs["fmu"] - runs["kind"])))
+    print(f"FMI 3.0 IG1 among FMI 2.0 units: max |f_coi - f_coi(FMI 2.0 kind)| = {diff:.3g} Hz")
+    assert diff <= 1e-9
