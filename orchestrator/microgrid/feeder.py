@@ -921,6 +921,7 @@ def _convert(net, doc: dict, base_dir: Path) -> Microgrid:
                 "leave that part out of the network, or put the DGs at its level",
             )
     notes += _check_elements(net, keep, dg_of_bus)
+    notes += [user_dg.note(d.name, d.fmu) for d in dg_specs if d.fmu is not None]
     for i in net.ext_grid.index[net.ext_grid["in_service"]]:
         b = int(net.ext_grid.at[i, "bus"])
         if b in dg_of_bus:

@@ -37,6 +37,7 @@ __all__ = [
     "UserDG",
     "UserDGError",
     "read",
+    "note",
     "terminal",
     "unit_start",
     "norton",
@@ -308,6 +309,17 @@ def _response(d: dict, where: str):
             raise _fail(f"{w}.droop", f"{droop!r} is not a positive number", "its PFC droop")
         droop = float(droop)
     return (num, den), droop
+
+
+def note(name: str, unit: UserDG) -> str:
+    """What the microgrid's notes say of a user's DG."""
+    design = (
+        f"the FFC design models it as the built-in {unit.role}"
+        if unit.kind_model
+        else "the FFC design takes its response"
+    )
+    held = "" if unit.rotating else "; no input extrapolation: its inputs are held over a step"
+    return f"{name} runs its own FMU {Path(unit.path).name} as an {unit.role} ({design}{held})"
 
 
 # ---------------------------------------------------------------- the builder's side

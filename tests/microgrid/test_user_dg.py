@@ -230,8 +230,12 @@ def test_a_pythonfmu_dg_runs_in_the_microgrid_in_cases_1_and_2(tmp_path, pydg):
 
     shutil.copy(pydg, tmp_path / "PyDG.fmu")
     mg = _microgrid(tmp_path, 'fmu = "PyDG.fmu"\nkind = "IG"\n')
-    dg = feeder.load(mg).model.dgs[2]
+    loaded = feeder.load(mg)
+    dg = loaded.model.dgs[2]
     assert not dg.fmu.rotating  # pythonfmu declares no canInterpolateInputs
+    assert "IG1 runs its own FMU PyDG.fmu as an IG (the FFC design models it as the " in str(
+        loaded.notes
+    )
     out = {}
     for case in (1, 2):
         scn = _scenario(mg, case=case, stop_time=12.0)
