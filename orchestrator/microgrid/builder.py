@@ -716,13 +716,17 @@ def extrapolated_inputs(system: System) -> list[ExtrapolatedInput]:
     """The scalar inputs the second-order coupling extrapolates besides the DG voltages
     (docs/convergence.md): the SG speeds into the Supervisor (its SFC integrates the COI
     frequency) and the Supervisor's references dFR into the DGs, restarted at its sample
-    instants t_0 + j T_s (the SFC part of dFR is sampled and held)."""
+    instants t_0 + j T_s (the SFC part of dFR is sampled and held); a user's DG FMU only
+    if it can take them (``UserDG.rotating``)."""
     t_s = supervisor_sample_period(system)
     out = []
     for c in system.connections:
+        user = system.user_dgs.get(c.dst)
         if c.dst == "sup" and c.dst_var.startswith("omega["):
             out.append(ExtrapolatedInput(c.dst, c.dst_var))
-        elif c.src == "sup" and c.dst_var == "dFR":
+        elif c.src == "sup" and c.dst_var == (user.name("dFR") if user else "dFR"):
+            if user is not None and not user.rotating:
+                continue  # a user's FMU that takes no input derivatives: dFR is held
             out.append(ExtrapolatedInput(c.dst, c.dst_var, sample_period=t_s))
     return out
 

@@ -65,7 +65,8 @@ def test_the_streamed_parquet_is_the_in_memory_frame_bit_for_bit(tmp_path, engin
     streamed = m.run(scn.stop_time, system.events, out=tmp_path, chunk_rows=97)
     assert streamed.streamed and streamed.ok
     n = len(whole.data)
-    assert n == round(scn.stop_time / scn.step) // 3 + 1 and streamed.rows == n and streamed.steps == whole.steps
+    assert n == round(scn.stop_time / scn.step) // 3 + 1
+    assert streamed.rows == n and streamed.steps == whole.steps
     # the file: row groups of the chunk size, the last one the rest
     f = pq.ParquetFile(tmp_path / "results.parquet")
     sizes = [f.metadata.row_group(g).num_rows for g in range(f.num_row_groups)]
