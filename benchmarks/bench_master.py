@@ -22,7 +22,8 @@ its figures use the fastest.
 Last: the restoration scenario as shipped (RegD and PV, its default step and coupling),
 case 1 with the FFC link's delay dT_d = 0.2 s, on one core (the process pinned to one CPU),
 the compiled engine's real-time factor (target >= 200 x on an idle machine) with the set-up
-apart; ``--one-core`` runs only this part.
+apart; ``--one-core`` runs only this part.  Before it, the units' FMI 2.0 and FMI 3.0 builds
+side by side (wall, floor, the core's overhead per FMU per step).
 
 Run: ``python benchmarks/bench_master.py [--stop 110] [--one-core]``.
 """
@@ -152,8 +153,27 @@ def main() -> int:
         + ", ".join(f"{u} {s / steps * 1e6:.2f}" for u, s in sorted(per_unit.items()))
     )
     print(f"    outside the FMUs: {(p['loop_wall_s'] - floor_loop) / steps * 1e6:.2f}")
+    fmi_versions(scn, steps, n_fmu)
     study_on_one_core(args.stop)
     return 0
+
+
+def fmi_versions(scn, steps: int, n_fmu: int) -> None:
+    """The compiled engine on the FMI 2.0 and on the FMI 3.0 builds of the units, the same
+    scenario, profiled: wall, FMU floor and the core's overhead per FMU per step of each
+    (FMI 3.0 carries the extrapolation through Intermediate Update callbacks)."""
+    print("  FMI version of the units (compiled engine, profiled, fastest of 3):")
+    print(f"    {'units':<8} {'wall':>8} {'floor us/step':>14} {'overhead us/FMU/step':>21}")
+    for v in (2, 3):
+        s = scn.with_changes(fmi_version=v)
+        system = microgrid.build(s, ffc.sets_for(s))
+        wall, r = min(
+            (timed(system, s, "compiled", profile=True) for _ in range(3)), key=lambda x: x[0]
+        )
+        p = r.profile
+        floor_loop = p["floor_s"] - sum(d["set-up"][0] for d in p["units"].values())
+        overhead = (p["loop_wall_s"] - floor_loop) / (steps * n_fmu) * 1e6
+        print(f"    FMI {v}.0  {wall:7.2f}s {floor_loop / steps * 1e6:14.2f} {overhead:21.3f}")
 
 
 def study_on_one_core(stop: float) -> None:

@@ -5,7 +5,7 @@ connections (output -> input, each with a :class:`~orchestrator.cosim.delays.Lin
 events (a value set at an exact time) and continuous external signals, and steps them on a
 fixed communication step ``h`` whose grid is cut at every event time.
 
-Two orderings (DESIGN.md section 4):
+Two orderings (the step loops in docs/architecture.md):
 
 ``"jacobi"``
     At each communication point every output is read, then every input is set, then every
@@ -18,7 +18,7 @@ Two orderings (DESIGN.md section 4):
     solved at the communication point itself.  A cycle of zero-delay feedthrough is an
     algebraic loop and is refused.
 
-Two engines, one algorithm (DESIGN.md section 8):
+Two engines, one algorithm (docs/architecture.md):
 
 ``"compiled"`` (the default)
     The core in C (``fmus/core/``, :mod:`orchestrator.cosim.core`): it loads the FMUs'
