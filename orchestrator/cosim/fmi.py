@@ -305,14 +305,44 @@ class _UnitBase:
     def _logger_append(self, message: str) -> None:
         self.log.append(message)
 
+    # ------------------------------------------------------------------ FMU state, free
+    #: the version's names of get, set and free FMU state, terminate and free instance
+    _CALLS: tuple[str, str, str, str, str] = ("",) * 5
+
+    def _state_call(self, call: str, *args):
+        if not self.info.caps.fmu_state:
+            raise ValueError(f"component {self.name}: the FMU cannot get and set its state")
+        self.check(self.raw[call](self.c, *args), call, float("nan"))
+
+    def get_state(self) -> ctypes.c_void_p:
+        """A copy of the FMU's state (``fmi2GetFMUstate`` / ``fmi3GetFMUState``)."""
+        state = ctypes.c_void_p()
+        self._state_call(self._CALLS[0], ctypes.byref(state))
+        return state
+
+    def set_state(self, state: ctypes.c_void_p) -> None:
+        """Restore a state from :meth:`get_state` (``fmi2SetFMUstate`` / ``fmi3SetFMUState``)."""
+        self._state_call(self._CALLS[1], state)
+
+    def free_state(self, state: ctypes.c_void_p) -> None:
+        self._state_call(self._CALLS[2], ctypes.byref(state))
+
     def free(self) -> None:
-        raise NotImplementedError
+        """Terminate and free the instance (once; a second call does nothing)."""
+        if self.c:
+            try:
+                self.raw[self._CALLS[3]](self.c)
+            finally:
+                self.raw[self._CALLS[4]](self.c)
+                self.c = None
 
 
 class Unit2(_UnitBase):
     """An FMI 2.0 Co-Simulation instance."""
 
     version = 2
+    _CALLS = ("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate", "fmi2Terminate",
+              "fmi2FreeInstance")  # fmt: skip
 
     def __init__(self, comp: Component, info: UnitInfo):
         md = info.md
@@ -375,32 +405,11 @@ class Unit2(_UnitBase):
         if st > 1:
             self.check(st, "fmi2DoStep", t)
 
-    def _state_call(self, call: str, *args):
-        if not self.info.caps.fmu_state:
-            raise ValueError(f"component {self.name}: the FMU cannot get and set its state")
-        self.check(self.raw[call](self.c, *args), call, float("nan"))
-
-    def get_state(self) -> ctypes.c_void_p:
-        """A copy of the FMU's state (``fmi2GetFMUstate``)."""
-        state = ctypes.c_void_p()
-        self._state_call("fmi2GetFMUstate", ctypes.byref(state))
-        return state
-
-    def set_state(self, state: ctypes.c_void_p) -> None:
-        """Restore a state from :meth:`get_state` (``fmi2SetFMUstate``)."""
-        self._state_call("fmi2SetFMUstate", state)
-
-    def free_state(self, state: ctypes.c_void_p) -> None:
-        self._state_call("fmi2FreeFMUstate", ctypes.byref(state))
-
     def free(self) -> None:
-        if self.c:
-            try:
-                self.raw["fmi2Terminate"](self.c)
-            finally:
-                self.raw["fmi2FreeInstance"](self.c)
-                self.c = None
-                _LOGS.pop(self._env, None)
+        try:
+            super().free()
+        finally:
+            _LOGS.pop(self._env, None)  # the instance's entry in the one logger's registry
 
 
 class Unit3(_UnitBase):
@@ -408,6 +417,8 @@ class Unit3(_UnitBase):
     Update callback when ``intermediate`` is true)."""
 
     version = 3
+    _CALLS = ("fmi3GetFMUState", "fmi3SetFMUState", "fmi3FreeFMUState", "fmi3Terminate",
+              "fmi3FreeInstance")  # fmt: skip
 
     def __init__(self, comp: Component, info: UnitInfo, intermediate: bool = False):
         md = info.md
@@ -565,32 +576,6 @@ class Unit3(_UnitBase):
                     f"returned early at {t_reached!r} without an event",
                 )
             t = t_reached
-
-    def _state_call(self, call: str, *args):
-        if not self.info.caps.fmu_state:
-            raise ValueError(f"component {self.name}: the FMU cannot get and set its state")
-        self.check(self.raw[call](self.c, *args), call, float("nan"))
-
-    def get_state(self) -> ctypes.c_void_p:
-        """A copy of the FMU's state (``fmi3GetFMUState``)."""
-        state = ctypes.c_void_p()
-        self._state_call("fmi3GetFMUState", ctypes.byref(state))
-        return state
-
-    def set_state(self, state: ctypes.c_void_p) -> None:
-        """Restore a state from :meth:`get_state` (``fmi3SetFMUState``)."""
-        self._state_call("fmi3SetFMUState", state)
-
-    def free_state(self, state: ctypes.c_void_p) -> None:
-        self._state_call("fmi3FreeFMUState", ctypes.byref(state))
-
-    def free(self) -> None:
-        if self.c:
-            try:
-                self.raw["fmi3Terminate"](self.c)
-            finally:
-                self.raw["fmi3FreeInstance"](self.c)
-                self.c = None
 
 
 def open_unit(comp: Component, intermediate: bool = False) -> Unit2 | Unit3:

@@ -160,8 +160,10 @@ def test_the_core_is_clean_under_sanitizers_with_leak_detection(tmp_path, bad_at
     res = run_sanitized([str(exe), "engine", "case.txt", "case.bin", "out.csv"], cwd=tmp_path)
     assert res.returncode == (0 if bad_at is None else 1), res.stderr[-3000:]
     got = np.loadtxt(tmp_path / "out.csv", delimiter=",", ndmin=2)
-    np.testing.assert_array_equal(got[:, 0], want.data.index.to_numpy())
-    np.testing.assert_array_equal(got[:, 1:], want.data.to_numpy())
+    # the core's rows are the recorded columns (the run's results add sup.f_coi_Hz)
+    recorded = want.data.drop(columns=[microgrid.F_COI_HZ])
+    np.testing.assert_array_equal(got[:, 0], recorded.index.to_numpy())
+    np.testing.assert_array_equal(got[:, 1:], recorded.to_numpy())
     if bad_at is not None:
         assert not want.ok
         assert "failed: sg2 fmi2SetReal(V_re) t=0.10000000000000001 status=3" in res.stderr

@@ -251,8 +251,11 @@ def test_runs_are_stored_and_a_failing_run_does_not_stop_the_sweep(local_sweep):
 
 
 def test_what_a_run_keeps_is_the_sweep_files_choice(tmp_path):
-    # decimation 1: 13001 rows, more than the envelope's 2 x 1000
+    # decimation 1: n = 6.5 s / h + 1 rows (5201 at 1.25 ms), more than the envelope's 2 x 1000
     base = short_single_event().with_changes(decimation=1)
+    n = round(base.stop_time / base.step) + 1
+    b = -(-n // 1000)  # rows per bin: ceil(n / 1000)
+    nb = -(-n // b)  # bins, the last one the rest
     runs, kept, sizes = [{"dT_d": 0.0}], {}, {}
     for keep in ("metrics", "decimated", "full"):
         out = tmp_path / keep
@@ -277,14 +280,14 @@ def test_what_a_run_keeps_is_the_sweep_files_choice(tmp_path):
         "full": ["results.parquet"],
     }
     assert sizes["metrics"] < sizes["decimated"] < sizes["full"]
-    # the envelope: bins of ceil(13001 / 1000) = 14 rows, 929 of them (the last one 9
-    # rows), each its min and max
-    assert len(full) == 13001 and len(env) == 2 * 929 and list(env.columns) == list(full.columns)
+    # the envelope: bins of b rows, nb of them (the last one the rest), each its min and max
+    assert len(full) == n and len(env) == 2 * nb and list(env.columns) == list(full.columns)
     x, e = full["sup.df"].to_numpy(), env["sup.df"].to_numpy()
     lo, hi = np.minimum(e[0::2], e[1::2]), np.maximum(e[0::2], e[1::2])
-    assert np.array_equal(lo[:-1], x[: 928 * 14].reshape(928, 14).min(axis=1))
-    assert np.array_equal(hi[:-1], x[: 928 * 14].reshape(928, 14).max(axis=1))
-    assert (lo[-1], hi[-1]) == (x[928 * 14 :].min(), x[928 * 14 :].max())
+    m = nb - 1
+    assert np.array_equal(lo[:-1], x[: m * b].reshape(m, b).min(axis=1))
+    assert np.array_equal(hi[:-1], x[: m * b].reshape(m, b).max(axis=1))
+    assert (lo[-1], hi[-1]) == (x[m * b :].min(), x[m * b :].max())
     assert np.ptp(x) > 1e-4  # TSW4 closing moves the frequency
 
 
