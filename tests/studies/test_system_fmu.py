@@ -73,17 +73,26 @@ def common_points(t_fmu, f_fmu, run):
     return F0 * a, F0 * b
 
 
-def test_fmpy_reproduces_mgcosim_run(built):
-    fmu, run = built
-    r = simulate_fmu(
+def assert_reproduces(label: str, t_fmu, f_fmu, run, points: int = 2501) -> None:
+    """The importer's COI frequency equals the run's at every common point (<= 1e-9 Hz)."""
+    a, b = common_points(t_fmu, f_fmu, run)
+    err = np.max(np.abs(a - b))
+    print(f"{label} vs mgcosim run: {len(a)} common points, max |df_coi| = {err:.3g} Hz")
+    assert len(a) == points and err <= 1e-9
+    assert np.ptp(a) > 0.05  # both operations move the frequency
+
+
+def fmpy_run(fmu):
+    return simulate_fmu(
         str(fmu), step_size=H_IMPORTER, output_interval=H_IMPORTER, stop_time=25.0,
         output=["sup.f_coi"],
     )  # fmt: skip
-    a, b = common_points(r["time"], r["sup.f_coi"], run)
-    err = np.max(np.abs(a - b))
-    print(f"fmpy (10 ms) vs mgcosim run: {len(a)} common points, max |df_coi| = {err:.3g} Hz")
-    assert len(a) == 2501 and err <= 1e-9
-    assert np.ptp(a) > 0.05  # both operations move the frequency
+
+
+def test_fmpy_reproduces_mgcosim_run(built):
+    fmu, run = built
+    r = fmpy_run(fmu)
+    assert_reproduces("fmpy (10 ms)", r["time"], r["sup.f_coi"], run)
 
 
 def libcosim_run(fmu: Path, stop: float, step: float, variable: str = "sup.f_coi"):
@@ -110,10 +119,7 @@ def libcosim_run(fmu: Path, stop: float, step: float, variable: str = "sup.f_coi
 def test_libcosim_reproduces_mgcosim_run(built):
     fmu, run = built
     t, f = libcosim_run(fmu, 25.0, H_IMPORTER)
-    a, b = common_points(t, f, run)
-    err = np.max(np.abs(a - b))
-    print(f"libcosim (10 ms) vs mgcosim run: {len(a)} common points, max |df_coi| = {err:.3g} Hz")
-    assert len(a) == 2500 and err <= 1e-9
+    assert_reproduces("libcosim (10 ms)", t, f, run, points=2500)  # its samples from t = h
 
 
 def test_validate_fmu_finds_no_problem(built):
@@ -154,17 +160,8 @@ def test_the_fmi3_system_fmu_is_valid_and_fmpy_reproduces_mgcosim_run(built3):
     assert md.fmiVersion == "3.0" and md.coSimulation is not None
     names = {v.name: v for v in md.modelVariables}
     assert names["net.sw[11]"].type == "Boolean" and names["sup.f_coi"].type == "Float64"
-    r = simulate_fmu(
-        str(fmu), step_size=H_IMPORTER, output_interval=H_IMPORTER, stop_time=25.0,
-        output=["sup.f_coi"],
-    )  # fmt: skip
-    a, b = common_points(r["time"], r["sup.f_coi"], run)
-    err = np.max(np.abs(a - b))
-    print(
-        f"fmpy (FMI 3.0, 10 ms) vs mgcosim run: {len(a)} common points, max |df_coi| = {err:.3g} Hz"
-    )
-    assert len(a) == 2501 and err <= 1e-9
-    assert np.ptp(a) > 0.05  # both operations move the frequency
+    r = fmpy_run(fmu)
+    assert_reproduces("fmpy (FMI 3.0, 10 ms)", r["time"], r["sup.f_coi"], run)
 
 
 def test_ecos_loads_the_fmi3_system_fmu_and_reproduces_mgcosim_run(built3):
@@ -188,13 +185,7 @@ def test_ecos_loads_the_fmi3_system_fmu_and_reproduces_mgcosim_run(built3):
     finally:
         sim.terminate()
         sim.free()
-    a, b = common_points(np.arange(n + 1) * H_IMPORTER, np.array(f), run)
-    err = np.max(np.abs(a - b))
-    print(
-        f"Ecos (FMI 3.0, 10 ms) vs mgcosim run: {len(a)} common points, max |df_coi| = {err:.3g} Hz"
-    )
-    assert len(a) == 2501 and err <= 1e-9
-    assert np.ptp(a) > 0.05
+    assert_reproduces("Ecos (FMI 3.0, 10 ms)", np.arange(n + 1) * H_IMPORTER, np.array(f), run)
 
 
 def test_fmpy_compile_rebuilds_the_binary(built, tmp_path):
