@@ -538,12 +538,15 @@ def abuse3(kind: str, bad_parameters: dict | None = None) -> list[str]:
     # the intermediate update: only intermediateUpdate inputs, nothing else, may be called
     iu = list(intermediate_update_inputs(kind))
     if iu:
-        others = [v.name for v in fresh_md(path).modelVariables
-                  if v.causality == "input" and v.name not in iu]  # fmt: skip
+        # the elements the driver addresses (an array's first element, x[1])
+        inputs = [v for v in fresh_md(path).modelVariables if v.causality == "input"]
+        first = {v.name: v.name + ("[1]" if v.shape else "") for v in inputs}
+        others = [first[v.name] for v in inputs if v.name not in iu]
+        iu_el = first[iu[0]]
         for what, cb, mention in (
             ("set a non-intermediate input in the callback",
              lambda d, t: d.set(others[0], 0.0), "IntermediateUpdateMode"),
-            ("get in the callback", lambda d, t: d.get(iu[0]), "not allowed"),
+            ("get in the callback", lambda d, t: d.get(iu_el), "not allowed"),
             ("doStep in the callback", lambda d, t: d.step(t, 1e-3), "not allowed"),
             ("reset in the callback", lambda d, t: _call(d, "fmi3Reset"), "not allowed"),
         ):  # fmt: skip

@@ -367,12 +367,22 @@ def test_intermediate_update_points_are_the_rk4_stages(kind):
     d.free()
 
 
-def test_only_dgs_ask_for_intermediate_updates():
+#: the inputs the master's coupling extrapolates within a step (docs/convergence.md): the DGs'
+#: terminal voltage and reference, the Supervisor's SG speeds; the Network has none
+EXTRAPOLATED = {
+    "SynchronousGenerator": ("V_re", "V_im", "dFR"),
+    "InverterGenerator": ("V_re", "V_im", "dFR"),
+    "Network": (),
+    "Supervisor": ("omega",),
+}
+
+
+def test_only_the_extrapolated_inputs_ask_for_intermediate_updates():
     for kind in KINDS:
         md = read_model_description(str(fmus.fmu_path(kind, 3)))
         iu = fmus.intermediate_update_inputs(kind)
-        assert iu == (("V_re", "V_im") if kind in DGS else ()), (kind, iu)
-        assert md.coSimulation.providesIntermediateUpdate == (kind in DGS)
+        assert iu == EXTRAPOLATED[kind], (kind, iu)
+        assert md.coSimulation.providesIntermediateUpdate == bool(EXTRAPOLATED[kind])
 
 
 # ------------------------------------------------------------------ state machine, states
