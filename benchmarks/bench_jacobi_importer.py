@@ -56,7 +56,7 @@ def feedthrough_run(scn: scenario.Scenario, step: float, grid: float) -> np.ndar
     numpy.ndarray
         At 0, grid, ..., stop.
     """
-    res = ffc.simulate(
+    res = ffc.run_with_ffcs(
         scn.with_changes(
             step=step,
             ordering="feedthrough",

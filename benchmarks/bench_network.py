@@ -141,7 +141,7 @@ def recorded_inputs(name: str, t_op: float | None, stop: float):
     system = builder.build(scn)
     start = next(c.start for c in system.components if c.name == "net")
     events = [(e.time, e.variable, e.value) for e in system.events if e.component == "net"]
-    res = builder.run(scn)
+    res = builder.build_and_run(scn)
     if not res.ok:
         raise RuntimeError(f"the recorded run failed: {res.error}")
     return (

@@ -1,7 +1,7 @@
-"""The sweep runner of ``benchmarks/bench_setup.py``: ``ffc.simulate`` with set-up marks.
+"""The sweep runner of ``benchmarks/bench_setup.py``: ``ffc.run_with_ffcs`` with set-up marks.
 
 A sweep's worker imports its runner's module before its first run (start-up, not a run), as
-it does the default runner ``orchestrator.analysis.ffc:simulate``; this module imports the
+it does the default runner ``orchestrator.analysis.ffc:run_with_ffcs``; this module imports the
 same modules at the top, marking when the import starts and ends, so the benchmark can tell
 the worker's start-up from each run's set-up.
 """
@@ -22,7 +22,7 @@ timeline.mark("runner imported")
 
 
 def timed_simulate(scn, out=None, progress=False):
-    """``ffc.simulate`` with the first step marked (the Python engine's mark is its
+    """``ffc.run_with_ffcs`` with the first step marked (the Python engine's mark is its
     progress bar, so that engine runs with one)."""
     timeline.mark("run start")
-    return ffc.simulate(scn, out=out, progress=scn.engine == "python")
+    return ffc.run_with_ffcs(scn, out=out, progress=scn.engine == "python")

@@ -483,10 +483,6 @@ def run_with_ffcs(scn, out=None, progress: bool = False):
     return builder.build_and_run(scn, out=out, progress=progress, ffc_sets=sets_for(scn))
 
 
-#: the former name of :func:`run_with_ffcs` (the benchmarks call it)
-simulate = run_with_ffcs
-
-
 def sets_for(scn):
     """The ``ffc_sets`` argument of :func:`orchestrator.microgrid.builder.build` for a
     scenario: :func:`design_for_scenario` in case 1, None (no FFC) otherwise."""

@@ -787,7 +787,3 @@ def build_and_run(
     system = build(scn, ffc_sets)
     timeline.mark("master start")
     return make_master(system, scn, progress).run(scn.stop_time, system.events, out=out)
-
-
-#: the former name of :func:`build_and_run` (the benchmarks call it)
-run = build_and_run

@@ -64,14 +64,18 @@ def _unit_columns(model) -> list[tuple[str, str, str]]:
     return out
 
 
-def operating_points(scn, model=None, data: pd.DataFrame | None = None) -> pd.DataFrame:
+def operating_points(scn, model=None, data=None) -> pd.DataFrame:
     """The operating point of every topology of a scenario, per DG (see the module
-    docstring for the columns); ``data``, a run's results, adds what the run reached."""
+    docstring for the columns); ``data``, a run's results (a DataFrame, or a
+    :class:`~orchestrator.cosim.system.Result` read a chunk at a time), adds what the run
+    reached."""
     model = builder.microgrid_of(scn) if model is None else model
     start = builder.start_topology(model, scn.start_topology)
     seq = builder.topology_sequence(model, start, scn.operations)
     idx = model.node_index()
     cols = _unit_columns(model)
+    if data is not None and not isinstance(data, pd.DataFrame):
+        data = _interval_ends(data, [t0 for _, t0, _ in seq], cols)
     t = None if data is None or not len(data) else data.index.to_numpy(dtype=float)
     rows = []
     for k, (label, t0, states) in enumerate(seq):
@@ -119,13 +123,12 @@ def operating_points(scn, model=None, data: pd.DataFrame | None = None) -> pd.Da
     return df[[c for c in order + ["note"] if c in df]]
 
 
-def _interval_ends(scn, model, result) -> pd.DataFrame:
+def _interval_ends(result, starts, cols) -> pd.DataFrame:
     """The rows of a run that :func:`operating_points` reads: the last one of each
-    topology's interval, in the DGs' columns only, taken from the run's chunks (a long
-    run's results file is never read whole)."""
-    start = builder.start_topology(model, scn.start_topology)
-    t0 = np.array([t for _, t, _ in builder.topology_sequence(model, start, scn.operations)])
-    wanted = [c for trio in _unit_columns(model) for c in trio if c in result.columns]
+    topology's interval (beginning at ``starts``), in the DGs' columns ``cols`` only, taken
+    from the run's chunks (a long run's results file is never read whole)."""
+    t0 = np.asarray(starts, dtype=float)
+    wanted = [c for trio in cols for c in trio if c in result.columns]
     last: dict[int, pd.DataFrame] = {}
     for chunk in result.chunks(wanted):
         if not len(chunk):
@@ -147,7 +150,7 @@ def write_tables(scn, result, out: str | Path) -> list[Path]:
     model = builder.microgrid_of(scn)
     paths = [out / "nodes.csv", out / "operating_points.csv"]
     node_table(model).to_csv(paths[0], index=False)
-    operating_points(scn, model, _interval_ends(scn, model, result)).to_csv(paths[1], index=False)
+    operating_points(scn, model, result).to_csv(paths[1], index=False)
     if model.notes:
         lines = [f"# {model.name}", ""]
         lines += [

@@ -37,7 +37,7 @@ def short_single_event() -> scenario_mod.Scenario:
 
 
 def fake_run(scn, out=None, progress=False):
-    """A stand-in for microgrid.run: instant; seed 13 kills its worker, seed 7 fails, seed 5
+    """A stand-in for ffc.run_with_ffcs: instant; seed 13 kills its worker, seed 7 fails, seed 5
     gives an FMU failure at 0.5 s after recording its rows up to it."""
     seed = scn.communication.seed
     if seed == 13:
