@@ -12,6 +12,14 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from orchestrator.cosim import fmus  # noqa: E402
 
+#: libcosimpy >= 0.0.6 has wheels for Python >= 3.11 only: the test extras leave it out on 3.10
+LIBCOSIM_MISSING = "libcosimpy is not installed (its wheels >= 0.0.6 need Python >= 3.11)"
+
+
+def need_libcosim():
+    """Skip the calling test (or module) where libcosimpy is not installed."""
+    return pytest.importorskip("libcosimpy", reason=LIBCOSIM_MISSING)
+
 
 def built_kinds() -> list[str]:
     """Every FMU kind the project has a source folder for.

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import need_libcosim
 
 from orchestrator.cli import main
 from orchestrator.cosim import interop, master, ssp, ssp_run
@@ -330,6 +331,7 @@ def test_jacobi_ssp_run_equals_libcosim_and_ecos(tp_fmus, tmp_path, which, capsy
     runs on that clock too (the Python engine's grid replaced; on our own clock both
     engines run, equal to the last bit).  Ecos's sample at an event's own time is taken
     before the event is set (run_ecos), ours after: that one sample is left out."""
+    need_libcosim()
     if which == "test units":
         folder, stop, every = fmi2_system(tp_fmus, tmp_path), 1.0, 1
     else:  # libcosim and Ecos sampled every 5 steps (their per-variable reads are slow)

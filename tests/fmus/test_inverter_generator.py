@@ -17,6 +17,7 @@ from pathlib import Path
 import control
 import numpy as np
 import pytest
+from conftest import need_libcosim
 from fmi_abuse import abuse
 from fmi_driver import (
     OK,
@@ -363,6 +364,7 @@ def test_libcosim_matches_fmpy():
     CS run with the same fixed step, to 1e-12.  The run starts off equilibrium (terminal
     voltage 1.02 pu at 0.1 rad while the unit was initialized at 1 pu, 0 rad) so the PLL,
     the PQ and the voltage control all move."""
+    need_libcosim()
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver

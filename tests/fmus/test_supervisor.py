@@ -27,6 +27,7 @@ from pathlib import Path
 import control
 import numpy as np
 import pytest
+from conftest import need_libcosim
 from fmi_driver import ERROR, OK, Driver
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi2 import fmi2EventInfo
@@ -192,6 +193,7 @@ def test_simulates_cs_and_me(interface):
 
 
 def test_libcosim_loads_and_steps_it(md):
+    need_libcosim()
     from libcosimpy.CosimEnums import CosimExecutionState  # noqa: F401
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import need_libcosim
 from fmi_abuse import abuse
 from fmi_driver import (
     OK,
@@ -283,6 +284,7 @@ def test_four_instances_in_one_process_are_independent():
 def test_libcosim_steps_it_like_fmpy():
     """libcosim (libcosimpy) loads the FMU and steps it for 1 s: same outputs as fmpy's
     Co-Simulation run with the same step to 1e-12."""
+    need_libcosim()
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import need_libcosim
 
 from orchestrator.analysis import ffc
 from orchestrator.cosim import interop, ssp
@@ -26,6 +27,8 @@ from orchestrator.microgrid import builder as microgrid
 from orchestrator.microgrid import scenario
 from orchestrator.microgrid.scenario import DEFAULT_STEP
 from orchestrator.studies import export
+
+need_libcosim()  # every test here runs libcosim
 
 ROOT = Path(__file__).resolve().parents[2]
 SINGLE_EVENT = ROOT / "scenarios" / "single_event.toml"

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import need_libcosim
 from core_build import run_sanitized, sanitized_driver
 from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi2 import (
@@ -96,6 +97,7 @@ def test_fmpy_reproduces_mgcosim_run(built):
 
 
 def libcosim_run(fmu: Path, stop: float, step: float, variable: str = "sup.f_coi"):
+    need_libcosim()
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
