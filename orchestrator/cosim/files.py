@@ -39,7 +39,17 @@ try:
 except ModuleNotFoundError:  # Python 3.10: tomli is the same parser under its own name
     import tomli as tomllib
 
-__all__ = ["read_toml", "loads_toml", "json_ready", "markdown_table", "zip_folder"]
+__all__ = [
+    "read_toml",
+    "loads_toml",
+    "TOMLDecodeError",
+    "json_ready",
+    "markdown_table",
+    "zip_folder",
+]
+
+#: the TOML parser's syntax error (tomllib's, or tomli's on Python 3.10)
+TOMLDecodeError = tomllib.TOMLDecodeError
 
 
 def loads_toml(text: str) -> dict[str, Any]:

@@ -109,7 +109,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from orchestrator.cosim.files import read_toml
+from orchestrator.cosim.files import TOMLDecodeError, read_toml
 from orchestrator.microgrid import user_dg
 from orchestrator.microgrid.network import (
     DG,
@@ -1168,15 +1168,13 @@ def load(path: str | Path) -> Microgrid:
         For a missing or malformed file, or anything :func:`from_pandapower` rejects; every
         message starts with the file's name.
     """
-    import tomllib
-
     path = Path(path)
     label = path.name
     try:
         doc = read_toml(path, FeederError, "microgrid file")
     except FeederError as exc:  # name the file as the other messages do
         cause = exc.__cause__
-        if isinstance(cause, tomllib.TOMLDecodeError | UnicodeDecodeError):
+        if isinstance(cause, TOMLDecodeError | UnicodeDecodeError):
             raise _fail(label, f"not valid TOML: {cause}", "fix the syntax there") from exc
         raise
     if "name" not in doc and not _NAME_RE.fullmatch(path.stem):
