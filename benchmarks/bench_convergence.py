@@ -17,7 +17,7 @@ must be a whole multiple of the reference step), or on a common grid (``--grid 1
 of an error that lives a few milliseconds after an event).
 
 Methods (docs/convergence.md; ``orchestrator/cosim/extrapolation.py``), written
-``METHOD[/INPUTS]``:
+``METHOD[/INPUTS][@PARTS]``:
 
 ``rotation``
     The DG voltages turn with the COI frequency deviation within a step; everything else is
@@ -27,7 +27,9 @@ Methods (docs/convergence.md; ``orchestrator/cosim/extrapolation.py``), written
     the phasor; or of the de-rotated phasor plus the exact rotation), restarted at every
     event point; by default also the SG speeds into the Supervisor and the Supervisor's
     references dFR into the DGs (restarted at its sample instants t0 + j T_s).  The
-    scenario's engine (both engines compute the same lines).
+    scenario's engine (both engines compute the same lines).  ``@PARTS``: the step that
+    starts at an event point is taken in PARTS equal parts (``Master(event_substeps=...)``;
+    default the microgrid's, ``builder.EVENT_SUBSTEPS``; ``@1``: not split).
 ``pc``
     A predictor-corrector step with rollback by FMU state (``benchmarks/predictor_corrector.py``)
     on top of ``derotated``.  Python engine.
@@ -107,17 +109,22 @@ INPUT_GROUPS = ("V", "omega", "dFR", "dFRcont", "I")
 
 @dataclass(frozen=True)
 class Candidate:
-    """A coupling method and the inputs it extrapolates (``METHOD[/INPUTS]``)."""
+    """A coupling method, the inputs it extrapolates and the parts of the steps that start
+    at an event point (``METHOD[/INPUTS][@PARTS]``)."""
 
     method: str
     inputs: frozenset
+    parts: int = 1
 
     @property
     def name(self) -> str:
-        default = parse_candidate(self.method).inputs
-        if self.inputs == default:
-            return self.method
-        return self.method + "/" + "+".join(g for g in INPUT_GROUPS if g in self.inputs)
+        default = parse_candidate(self.method)
+        name = self.method
+        if self.inputs != default.inputs:
+            name += "/" + "+".join(g for g in INPUT_GROUPS if g in self.inputs)
+        if self.parts != default.parts:
+            name += f"@{self.parts}"
+        return name
 
 
 def parse_candidate(spec: str) -> Candidate:
@@ -131,7 +138,17 @@ def parse_candidate(spec: str) -> Candidate:
     -------
     Candidate
     """
+    spec_in = spec
+    spec, _, parts_text = spec.partition("@")
     method, _, inputs = spec.partition("/")
+    split_methods = ("difference", "derotated")
+    parts = builder.EVENT_SUBSTEPS if method in split_methods else 1
+    if parts_text:
+        if method not in split_methods or not parts_text.isdigit() or int(parts_text) < 1:
+            raise ValueError(
+                f"{spec_in!r}: @PARTS (an integer >= 1) goes with {' or '.join(split_methods)}"
+            )
+        parts = int(parts_text)
     if method not in METHODS:
         raise ValueError(f"method {method!r} of {spec!r} must be one of {METHODS}")
     if inputs:
@@ -146,7 +163,7 @@ def parse_candidate(spec: str) -> Candidate:
         groups = frozenset({"V"} if method == "rotation" else {"V", "omega", "dFR"})
     if method == "rotation" and groups != {"V"}:
         raise ValueError(f"{spec!r}: rotation extrapolates the DG voltages (V) only")
-    return Candidate(method, groups)
+    return Candidate(method, groups, parts)
 
 
 def extrapolated_inputs(system: builder.System, groups) -> list[ExtrapolatedInput]:
@@ -215,6 +232,7 @@ def make_master(system: builder.System, s: scenario.Scenario, cand: Candidate) -
         engine="python" if pc or cand.method == "outder" else s.engine,
         extrapolation="derotated" if pc or cand.method == "outder" else cand.method,
         extrapolated_inputs=extrapolated_inputs(system, cand.inputs),
+        **({"event_substeps": cand.parts} if cls is Master else {}),
         **extra,
     )
 

@@ -46,7 +46,11 @@ class PredictorCorrector(_m.Master):
             raise ValueError("the predictor-corrector step is written for the feedthrough ordering")
         self.calls = 0
 
-    def _run_python(self, stop_time: float, events: list, start_time: float) -> _m.Result:
+    def _run_python(
+        self, stop_time: float, events: list, start_time: float, out=None, chunk_rows=None
+    ) -> _m.Result:
+        if out is not None:
+            raise ValueError("the predictor-corrector master keeps its rows in memory (out=None)")
         wall = time.perf_counter()
         grid = _m.time_grid(start_time, stop_time, self.step, [e.time for e in events])
         recorded = _m.record_mask(grid, start_time, self.step, self.decimation)

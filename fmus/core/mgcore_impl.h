@@ -343,6 +343,14 @@ struct mgc_system {
     int g_first;
     int g_t1_done;
     int g_ev, g_dl; /* candidate cursors */
+    /* a step that starts at a point where events were applied is taken in event_substeps
+     * equal parts (docs/convergence.md): its inner points are communication points that
+     * record nothing and send no packets */
+    int event_substeps;
+    int split_due;       /* events were applied at the present point */
+    int sub_on, sub_j;   /* inside a split step; the inner point it has reached */
+    double sub_a, sub_b; /* the split step's ends (grid points) */
+    int inner;           /* the point being evaluated is an inner point */
     /* forwarded values (system FMU inputs and parameters) */
     SetOp *fw;
     int nfw, capfw;

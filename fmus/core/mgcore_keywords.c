@@ -242,6 +242,14 @@ static int decimation_line(P *p) {
     return 0;
 }
 
+/* event_substeps N: the steps that start at an event point are taken in N equal parts */
+static int event_substeps_line(P *p) {
+    long n = 0;
+    if (inum(p, 1, "event_substeps", 1, 64, &n)) return -1;
+    p->s->event_substeps = (int)n;
+    return 0;
+}
+
 static int schedule_line(P *p) {
     long n = 0;
     if (inum(p, 1, "schedule", 0, 1, &n)) return -1;
@@ -802,6 +810,7 @@ static const struct {
     {"signal", 4, 4, 4, signal_line},
     {"rotate", 6, 6, 6, rotate_line},
     {"extrapolation", 1, 1, 1, extrapolation_line},
+    {"event_substeps", 1, 1, 1, event_substeps_line},
     {"extrapolate", 3, 3, 3, extrapolate_line},
     {"record", 2, 2, 2, record_line},
     {"event", 6, MANY, 6, event_line},

@@ -271,6 +271,7 @@ mgc_system *core_parse(const char *text, size_t len, const void *blob, size_t bl
         return NULL;
     }
     s->decimation = 1;
+    s->event_substeps = 1;
     s->schedule = 1;
     s->fmu_mode = fmu_mode;
     s->t1 = 1e308;

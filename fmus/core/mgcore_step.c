@@ -32,7 +32,7 @@ static int act(mgc_system *s, Action *a) {
         } else if (core_calls_get(s, a->unit, &a->calls, s->bus + a->slot0, K_GET, s->t)) {
             return -1;
         }
-        for (i = 0; i < a->nsend; i++) {
+        for (i = 0; i < a->nsend && !s->inner; i++) {
             Line *l = &s->lines[a->send[i]];
             if (core_line_send(s, l, s->t, s->bus[l->src_slot])) return -1;
         }
@@ -69,6 +69,7 @@ static int evaluate(mgc_system *s, int events) {
         if (act(s, &s->plan[i])) return -1;
     before = s->epoch;
     if (events && core_apply_due(s, s->t)) return -1;
+    if (s->epoch != before) s->split_due = 1;
     /* the values the extrapolation differences show this point's events in the feedthrough
      * ordering (the link sources are read after them), not in Jacobi */
     s->read_epoch = s->jacobi ? before : s->epoch;
@@ -87,6 +88,7 @@ void core_reset_run(mgc_system *s) {
     for (i = 0; i < s->nsignals; i++) s->signals[i].cursor = 0;
     s->nrows = 0;
     s->err_set = 0;
+    s->split_due = s->sub_on = s->sub_j = s->inner = 0;
     core_extrapolation_reset(s);
     core_grid_reset(s);
     core_next_point(s, 0); /* the first point is t0 itself */
@@ -300,9 +302,36 @@ static int step3(mgc_system *s, int u, double t, double h) {
     }
 }
 
+/* the next communication point: an inner point of a split step (*inner = 1), or the
+ * grid's next point */
+static double next_point(mgc_system *s, int *inner) {
+    *inner = 0;
+    if (s->split_due) {
+        s->split_due = 0;
+        if (s->event_substeps > 1) {
+            double g = core_next_point(s, 1);
+            if (g == g) {
+                s->sub_a = s->t;
+                s->sub_b = g;
+                s->sub_j = 0;
+                s->sub_on = 1;
+            }
+        }
+    }
+    if (s->sub_on) {
+        if (++s->sub_j < s->event_substeps) {
+            *inner = 1;
+            /* the same operations as Master._run_python's */
+            return s->sub_a + (s->sub_b - s->sub_a) * s->sub_j / s->event_substeps;
+        }
+        s->sub_on = 0;
+    }
+    return core_next_point(s, 0);
+}
+
 int core_step(mgc_system *s) {
-    double t_next = core_next_point(s, 0), h;
-    int u;
+    int u, inner;
+    double t_next = next_point(s, &inner), h;
     fmi2Status st;
     if (t_next != t_next) return MGC_FINISHED;
     h = t_next - s->t;
@@ -319,6 +348,12 @@ int core_step(mgc_system *s) {
     }
     s->steps++;
     s->t = t_next;
+    if (inner) {
+        s->inner = 1;
+        u = evaluate(s, 0);
+        s->inner = 0;
+        return u ? -1 : MGC_OK;
+    }
     s->gi++;
     if (evaluate(s, 1) || core_record(s)) return -1;
     return MGC_OK;

@@ -338,6 +338,7 @@ def describe(
     record_point: str = "mixed",
     extrapolation: str = "rotation",
     extrapolated_inputs: Sequence[ExtrapolatedInput] = (),
+    event_substeps: int = 1,
 ) -> tuple[str, bytes]:
     """The core's description of a system.
 
@@ -376,6 +377,9 @@ def describe(
     extrapolation : {"rotation", "difference", "derotated"}
     extrapolated_inputs : sequence of ExtrapolatedInput
         The input extrapolation (:mod:`orchestrator.cosim.extrapolation`).
+    event_substeps : int
+        The equal parts of a step that starts at an event point
+        (:class:`~orchestrator.cosim.master.Master`).
 
     Returns
     -------
@@ -429,6 +433,8 @@ def describe(
         out.append(f"record_point {record_point}")
     if extrapolation != "rotation":
         out.append(f"extrapolation {extrapolation}")
+    if event_substeps != 1:
+        out.append(f"event_substeps {int(event_substeps)}")
     if stop_time is not None:
         out.append(f"stop_time {_real(stop_time)}")
     if link_delay is None and deliveries:
@@ -761,6 +767,7 @@ def run_compiled(
     extrapolation: str = "rotation",
     extrapolated_inputs: Sequence[ExtrapolatedInput] = (),
     column_map: ColumnMap | None = None,
+    event_substeps: int = 1,
 ) -> Result:
     """Run a system with the compiled core (what ``Master(engine="compiled").run`` does).
 
@@ -803,6 +810,7 @@ def run_compiled(
         record_point=record_point,
         extrapolation=extrapolation,
         extrapolated_inputs=extrapolated_inputs,
+        event_substeps=event_substeps,
     )
     needs_grid = bool(signals) or any(_link_line(c, step)[1] for c in connections)
     text, _ = describe(**common)

@@ -103,15 +103,33 @@ ORDERINGS = ("jacobi", "feedthrough")
 #: when the Jacobi ordering records a value at t (``Master(record_point=...)``)
 RECORD_POINTS = ("mixed", "before-inputs", "after-inputs")
 ENGINES = ("compiled", "python")
+#: the most parts a step that starts at an event point is split into (the core's limit)
+MAX_EVENT_SUBSTEPS = 64
 #: the input extrapolation methods (:mod:`orchestrator.cosim.extrapolation`)
 EXTRAPOLATIONS = METHODS
+
+
+class _Point:
+    """Where the plan is evaluated: at a point of the grid (``inner`` False), or at an inner
+    point of a step that starts at an event point and is taken in parts (``Master``'s
+    ``event_substeps``), between the grid points ``ta`` and ``tb``: an inner point sends no
+    packets on the delay lines and takes the time signals on the line between their values
+    at ``ta`` and ``tb`` (as the compiled engine, which tabulates them on the grid)."""
+
+    __slots__ = ("inner", "ta", "tb")
+
+    def __init__(self):
+        self.inner, self.ta, self.tb = False, 0.0, 0.0
+
+
+_ON_GRID = _Point()
 
 
 class _Get:
     """Read some outputs of one unit into the bus (FMI 2.0 Reals straight into it; other
     types and FMI 3.0 through a typed :class:`~orchestrator.cosim.fmi.Reader`)."""
 
-    __slots__ = ("unit", "refs", "n", "ptr", "names", "sends", "bus_view", "reader")
+    __slots__ = ("unit", "refs", "n", "ptr", "names", "sends", "bus_view", "reader", "point")
 
     def __init__(self, unit, names: list[str], bus, offset: int, sends, bus_view):
         self.unit = unit
@@ -129,6 +147,7 @@ class _Get:
         # delay lines fed by these outputs: (line, bus index); sent as soon as read
         self.sends = sends
         self.bus_view = bus_view
+        self.point = _ON_GRID
 
     def __call__(self, t: float) -> None:
         if self.reader is None:
@@ -137,8 +156,9 @@ class _Get:
                 self.unit.check(st, f"fmi2GetReal({', '.join(self.names)})", t)
         else:
             self.reader(t)
-        for line, i in self.sends:
-            line.send(t, float(self.bus_view[i]))
+        if self.sends and not self.point.inner:
+            for line, i in self.sends:
+                line.send(t, float(self.bus_view[i]))
 
 
 class _Set:
@@ -159,6 +179,7 @@ class _Set:
         "names",
         "_bus",
         "writer",
+        "point",
     )
 
     def __init__(self, unit, items: list[tuple[str, object]], bus_view: np.ndarray):
@@ -179,14 +200,24 @@ class _Set:
         self.lines = [(k, s) for k, (_, s) in enumerate(items) if isinstance(s, DelayLine)]
         self.signals = [(k, s.function) for k, (_, s) in enumerate(items) if isinstance(s, Signal)]
         self._bus = bus_view
+        self.point = _ON_GRID
 
     def __call__(self, t: float) -> None:
         if len(self.bus_src):
             self.view[self.bus_dst] = self._bus[self.bus_src]
         for k, line in self.lines:
             self.view[k] = line.receive(t)
-        for k, fn in self.signals:
-            self.view[k] = fn(t)
+        if self.signals:
+            p = self.point
+            if p.inner:
+                # signal_at in fmus/core/mgcore_step.c, between the knots ta and tb
+                w = (t - p.ta) / (p.tb - p.ta)
+                for k, fn in self.signals:
+                    va = float(fn(p.ta))
+                    self.view[k] = va + (float(fn(p.tb)) - va) * w
+            else:
+                for k, fn in self.signals:
+                    self.view[k] = fn(t)
         if self.writer is not None:
             self.writer(self.view, t)
             return
@@ -285,6 +316,13 @@ class Master:
     extrapolated_inputs : sequence of ExtrapolatedInput, optional
         Scalar inputs extrapolated from their last two communication points (with
         ``"difference"`` or ``"derotated"``).
+    event_substeps : int
+        A step that starts at a point where events were applied is taken in this many equal
+        parts (1, the default: not split).  The extrapolation restarts there, so the first
+        part holds what its history cannot give yet; a shorter first part cuts the error
+        that hold makes where the system moves fastest (docs/convergence.md).  Their inner
+        points are communication points that record nothing and send no packets on the
+        delay lines; the time signals there lie on the line between the step's ends.
     notes : dict, optional
         Copied into every :class:`Result` (counts the system's builder reports, for
         example deliveries dropped because they arrive after the stop time).
@@ -329,6 +367,7 @@ class Master:
         extrapolation: str = "rotation",
         extrapolated_inputs: Sequence[ExtrapolatedInput] = (),
         column_map: ColumnMap | None = None,
+        event_substeps: int = 1,
     ):
         if engine not in ENGINES:
             raise ValueError(f"engine = {engine!r} must be one of {ENGINES}")
@@ -341,6 +380,17 @@ class Master:
             )
         self.extrapolation = extrapolation
         self.extrapolated_inputs = list(extrapolated_inputs)
+        if (
+            isinstance(event_substeps, bool)
+            or not isinstance(event_substeps, int)
+            or not (1 <= event_substeps <= MAX_EVENT_SUBSTEPS)
+        ):
+            raise ValueError(
+                f"event_substeps = {event_substeps!r} must be an integer from 1 to "
+                f"{MAX_EVENT_SUBSTEPS}"
+            )
+        self.event_substeps = event_substeps
+        self._point = _Point()
         self.engine = engine
         self.notes = dict(notes or {})
         self.column_map = column_map
@@ -512,6 +562,9 @@ class Master:
         if extrapolation is not None:
             plan.append(extrapolation)
         self.plan = plan
+        for a in plan:
+            if isinstance(a, (_Get, _Set)):
+                a.point = self._point
 
     def _extrapolation_plan(self, index) -> _Extrapolate | None:
         """The action that sends the extrapolated inputs' derivatives (None if there are
@@ -690,6 +743,7 @@ class Master:
                 extrapolation=self.extrapolation,
                 extrapolated_inputs=self.extrapolated_inputs,
                 column_map=self.column_map,
+                event_substeps=self.event_substeps,
             )
         else:
             result = self._run_python(stop_time, events, start_time, out, chunk_rows)
@@ -769,7 +823,7 @@ class Master:
         rows = np.full((cap, len(cols)), np.nan)
         times = np.full(cap, np.nan)
         error: SimulationError | None = None
-        k_done = 0
+        n_done = 0  # steps taken: the grid's, and the parts of the split ones
         rec = 0
         bar = None
         ended = False
@@ -801,8 +855,10 @@ class Master:
             units = list(self.units.values())
             # FMI 2.0: fmi2DoStep called straight from the loop (no method call per step)
             steps = [(u._do_step, u.c, u) if u.version == 2 else (None, None, u) for u in units]
+            point = self._point
             for k in range(len(grid) - 1):
                 t, t_next = grid[k], grid[k + 1]
+                epoch = self._epoch
                 self._evaluate(t, ev)
                 if recorded[k]:
                     times[rec] = t
@@ -811,15 +867,27 @@ class Master:
                     if rec == cap:
                         writer.append(times, rows)
                         rec = 0
-                h = t_next - t
-                for do_step, c, u in steps:
-                    if do_step is None:
-                        u.step(t, h)  # FMI 3.0: through its events (orchestrator.cosim.fmi)
-                        continue
-                    st = do_step(c, t, h, 1)
-                    if st > 1:
-                        u.check(st, "fmi2DoStep", t)
-                k_done = k + 1
+                parts = self.event_substeps if self._epoch != epoch else 1
+                t_a = t
+                for j in range(1, parts + 1):
+                    # the inner points as next_point in fmus/core/mgcore_step.c computes them
+                    t_b = t_next if j == parts else t + (t_next - t) * j / parts
+                    h = t_b - t_a
+                    for do_step, c, u in steps:
+                        if do_step is None:
+                            u.step(t_a, h)  # FMI 3.0: through its events (orchestrator.cosim.fmi)
+                            continue
+                        st = do_step(c, t_a, h, 1)
+                        if st > 1:
+                            u.check(st, "fmi2DoStep", t_a)
+                    n_done += 1
+                    if j < parts:
+                        point.inner, point.ta, point.tb = True, t, t_next
+                        try:
+                            self._evaluate(t_b)
+                        finally:
+                            point.inner = False
+                    t_a = t_b
                 if bar is not None and k % 1000 == 0:
                     bar.update(min(1000, len(grid) - 1 - bar.n))
             t = grid[-1]
@@ -845,7 +913,7 @@ class Master:
         result = Result(
             writer.frame() if out is None else None,
             error,
-            k_done,
+            n_done,
             _time.perf_counter() - wall,
             dict(self.notes),
             path=writer.path,

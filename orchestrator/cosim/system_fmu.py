@@ -148,6 +148,7 @@ def write_system_fmu(
     rotating_inputs: Sequence[RotatingInput] = (),
     extrapolation: str = "rotation",
     extrapolated_inputs: Sequence[ExtrapolatedInput] = (),
+    event_substeps: int = 1,
     outputs: Sequence[tuple[str, str]] = (),
     inputs: Sequence[tuple[str, str]] = (),
     parameters: Sequence[tuple[str, str]] = (),
@@ -168,8 +169,9 @@ def write_system_fmu(
     components, connections, step, ordering, record, events, signals, rotating_inputs
         The system, as for :class:`~orchestrator.cosim.master.Master` (``record`` only says
         which variables each communication point reads, as a run of the master would).
-    extrapolation, extrapolated_inputs
-        The input extrapolation, as for :class:`~orchestrator.cosim.master.Master`.
+    extrapolation, extrapolated_inputs, event_substeps
+        The input extrapolation and the split of the steps that start at an event point,
+        as for :class:`~orchestrator.cosim.master.Master`.
     deliveries : sequence of Delivery
         Events sent over a link; they move with the ``link_delay`` parameter.
     outputs, inputs, parameters : sequence of (component, variable)
@@ -336,6 +338,7 @@ def write_system_fmu(
         rotating_inputs=rotating_inputs,
         extrapolation=extrapolation,
         extrapolated_inputs=extrapolated_inputs,
+        event_substeps=event_substeps,
         events=events,
         start_time=start_time,
         deliveries=deliveries,

@@ -63,6 +63,10 @@ __all__ = [
 #: the results' column of the COI frequency in Hz (``sup.f_coi`` times the network's f0),
 #: added by :func:`build_and_run` beside the recorded per-unit ``sup.f_coi``
 F_COI_HZ = "sup.f_coi_Hz"
+#: the parts of a step that starts at an event point, with the ``"derotated"`` coupling
+#: (docs/convergence.md: the first step after a switching holds what the restarted
+#: extrapolation cannot give yet; halving it halves the peak error there)
+EVENT_SUBSTEPS = 2
 
 #: Settings of every microgrid that are not Table II defaults of the FMUs.  The IGs run
 #: with constant reactive power (PQ mode) and the SGs' AVRs control the voltages: with
@@ -737,7 +741,8 @@ def coupling(system: System, scn: Scenario) -> dict:
     :class:`~orchestrator.cosim.master.Master` (and of a system FMU).
 
     ``"derotated"`` (the default): the DG voltages, the SG speeds into the Supervisor and
-    its references into the DGs from their last two points (second order in h);
+    its references into the DGs from their last two points (second order in h), the
+    step after each event point in :data:`EVENT_SUBSTEPS` parts;
     ``"phasor"``: the DG voltages turn with the COI frequency only (first order);
     ``"none"``: every input held over the step."""
     if scn.extrapolation == "none":
@@ -752,6 +757,7 @@ def coupling(system: System, scn: Scenario) -> dict:
         "rotating_inputs": rotating_inputs(system),
         "extrapolation": "derotated",
         "extrapolated_inputs": extrapolated_inputs(system),
+        "event_substeps": EVENT_SUBSTEPS,
     }
 
 

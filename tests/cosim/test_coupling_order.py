@@ -14,6 +14,7 @@ Checked: ``"rotation"`` is first order in h, ``"difference"`` and ``"derotated"`
 order; across a switching the differences restart (without the restart the extrapolated
 jump makes them first order, ten times off); the Jacobi ordering sees an event one step
 late and, with the coupling unit's inputs extrapolated too, is otherwise second order; the
+step after a switching taken in parts (``event_substeps``) is closer to the closed form; the
 two engines agree (to 1e-12, in fact bit for bit) on every method and ordering, through a
 switching; bad extrapolation settings are refused alike by both.
 """
@@ -80,9 +81,9 @@ def units(tmp_path_factory) -> dict[str, Path]:
     return {kind: test_units.build(kind, out) for kind in test_units.KINDS}
 
 
-def master(units, h, method, ordering="feedthrough", link_inputs=False, engine="python"):
+def master(units, h, method, ordering="feedthrough", link_inputs=False, engine="python", parts=1):
     """The coupled lags with the given coupling (``link_inputs``: the coupling unit's inputs
-    extrapolated as well)."""
+    extrapolated as well; ``parts``: the step after an event point taken in that many)."""
     comps = [
         Component("a", units["Lag"], {"T": T_A, "x0_re": Z0[0].real, "x0_im": Z0[0].imag}),
         Component("b", units["Lag"], {"T": T_B, "x0_re": Z0[1].real, "x0_im": Z0[1].imag}),
@@ -102,14 +103,18 @@ def master(units, h, method, ordering="feedthrough", link_inputs=False, engine="
     )
     return Master(
         comps, conns, step=h, ordering=ordering, record=RECORD, rotating_inputs=rot,
-        engine=engine, extrapolation=method, extrapolated_inputs=ext,
+        engine=engine, extrapolation=method, extrapolated_inputs=ext, event_substeps=parts,
     )  # fmt: skip
 
 
-def error(units, h, method, ordering="feedthrough", link_inputs=False, switching=False):
-    """Largest |z - z_exact| over the run (with a switching: after it)."""
+def error(
+    units, h, method, ordering="feedthrough", link_inputs=False, switching=False, parts=1,
+    first=False,
+):  # fmt: skip
+    """Largest |z - z_exact| over the run (with a switching: after it; ``first``: at the
+    first point after it)."""
     events = [Event(T_EVENT, "link", "s", S_AFTER)] if switching else []
-    r = master(units, h, method, ordering, link_inputs).run(STOP, events)
+    r = master(units, h, method, ordering, link_inputs, parts=parts).run(STOP, events)
     assert r.ok, r.error
     t = r.data.index.to_numpy()
     x = r.data.to_numpy()
@@ -118,6 +123,8 @@ def error(units, h, method, ordering="feedthrough", link_inputs=False, switching
     t_event = (T_EVENT + (h if ordering == "jacobi" else 0.0)) if switching else None
     ref = exact(t, t_event)
     keep = t >= T_EVENT if switching else np.ones(len(t), dtype=bool)
+    if first:
+        keep = t == t[t > T_EVENT][0]
     return float(np.max(np.abs(z - ref)[keep]))
 
 
@@ -155,6 +162,37 @@ def test_a_switching_restarts_the_difference(units, method):
 
 
 @pytest.mark.parametrize("method", ["difference", "derotated"])
+def test_the_step_after_a_switching_in_parts_is_closer_to_the_closed_form(units, method):
+    """``event_substeps``: the step that starts at the switching is taken in parts, so the
+    first part, whose line has no history (the restart), is shorter.  Against the closed
+    form, the error at the first point after the switching falls (measured: derotated
+    4.29e-4 -> 3.00e-4 with two parts, 2.76e-4 with three, at h = 10 ms), and the error
+    after the switching stays second order."""
+    whole = [error(units, h, method, switching=True, first=True) for h in STEPS]
+    for parts in (2, 3):
+        split = [error(units, h, method, switching=True, parts=parts, first=True) for h in STEPS]
+        print(method, parts, [f"{e:.3g}" for e in whole], [f"{e:.3g}" for e in split])
+        assert all(s < 0.85 * w for s, w in zip(split, whole, strict=True)), (split, whole)
+        after = [error(units, h, method, switching=True, parts=parts) for h in STEPS]
+        assert np.all(orders(after) >= 1.8), after
+
+
+def test_the_parts_are_steps_that_record_nothing(units):
+    events = [Event(T_EVENT, "link", "s", S_AFTER), Event(0.7123, "link", "s", 1.0)]
+    for engine in ("python", "compiled"):
+        whole = master(units, 0.01, "derotated", engine=engine).run(STOP, events)
+        split = master(units, 0.01, "derotated", engine=engine, parts=3).run(STOP, events)
+        assert whole.ok and split.ok, (whole.error, split.error)
+        # 100 steps of the grid, one more for the off-grid event, two more after each event
+        assert (whole.steps, split.steps) == (101, 105)
+        assert split.data.index.equals(whole.data.index)  # the grid's points only
+        assert len(split.data) == 101
+        before = whole.data.index <= T_EVENT  # the same run up to the first event
+        assert split.data[before].equals(whole.data[before])
+        assert not np.allclose(split.data.to_numpy(), whole.data.to_numpy(), rtol=0, atol=1e-7)
+
+
+@pytest.mark.parametrize("method", ["difference", "derotated"])
 def test_jacobi_sees_an_event_one_step_late_and_is_otherwise_second_order(units, method):
     """Jacobi reads every output before it sets inputs and events: the lags get the
     switching's effect at t_e + h, and the coupling unit's outputs are those of its inputs
@@ -169,22 +207,26 @@ def test_jacobi_sees_an_event_one_step_late_and_is_otherwise_second_order(units,
 
 
 @pytest.mark.parametrize(
-    ("method", "ordering", "link_inputs"),
+    ("method", "ordering", "link_inputs", "parts"),
     [
-        ("rotation", "feedthrough", False),
-        ("difference", "feedthrough", True),
-        ("derotated", "feedthrough", True),
-        ("derotated", "jacobi", True),
+        ("rotation", "feedthrough", False, 1),
+        ("difference", "feedthrough", True, 1),
+        ("derotated", "feedthrough", True, 1),
+        ("derotated", "jacobi", True, 1),
+        ("derotated", "feedthrough", True, 3),
+        ("difference", "jacobi", True, 2),
     ],
 )
-def test_the_engines_agree(units, method, ordering, link_inputs):
+def test_the_engines_agree(units, method, ordering, link_inputs, parts):
     """The compiled core (fmus/core/mgcore_extrap.c) and the Python engine
-    (orchestrator/cosim/extrapolation.py) compute the same lines, restart included."""
-    events = [Event(T_EVENT, "link", "s", S_AFTER)]
+    (orchestrator/cosim/extrapolation.py) compute the same lines, restart included, and
+    split the steps after the events alike (fmus/core/mgcore_step.c)."""
+    events = [Event(T_EVENT, "link", "s", S_AFTER), Event(0.7123, "link", "s", 0.6)]
     runs = [
-        master(units, 0.005, method, ordering, link_inputs, engine=e).run(STOP, events)
+        master(units, 0.005, method, ordering, link_inputs, engine=e, parts=parts).run(STOP, events)
         for e in ("python", "compiled")
     ]
+    assert runs[0].steps == runs[1].steps == 201 + 2 * (parts - 1)
     assert all(r.ok for r in runs), [r.error for r in runs]
     diff = np.max(np.abs(runs[0].data.to_numpy() - runs[1].data.to_numpy()))
     print(method, ordering, "max |python - compiled| =", diff)
@@ -210,3 +252,6 @@ def test_bad_extrapolation_settings_are_refused(units, engine):
     m.extrapolated_inputs = [ExtrapolatedInput("a", "x_re")]  # an output
     with pytest.raises(ValueError, match="must be fed by zero-delay"):
         m.run(STOP)
+    for parts in (0, 65, 1.5, True, "2"):
+        with pytest.raises(ValueError, match=f"event_substeps = {parts!r} must be an integer"):
+            master(units, 0.01, "derotated", engine=engine, parts=parts)

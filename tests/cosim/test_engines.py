@@ -56,7 +56,11 @@ def test_single_event_case1_with_delay():
     assert sorted({round(e.time, 6) for e in system.events}) == [5.0, 5.2, 15.0, 15.2]
     py, co = run_both(system, scn)
     assert py.ok and co.ok, (py.error, co.error)
-    assert py.steps == co.steps == 32000
+    # 32000 steps of the grid, and one more after each of the four event points (the step
+    # that starts there is taken in two halves: builder.EVENT_SUBSTEPS)
+    assert microgrid.EVENT_SUBSTEPS == 2
+    assert py.steps == co.steps == 32000 + 4
+    assert len(co.data) == 16.0 / 5e-4 / scn.decimation + 1  # the halves record nothing
     rel = max_rel_diff(py.data, co.data)
     print(f"single event, case 1, dT_d = 0.2 s: {py.data.shape}, max relative difference {rel}")
     assert rel <= 1e-12
@@ -144,7 +148,7 @@ def test_a_run_that_fails_midway(tmp_path):
     assert (e.component, e.time, e.status) == ("net", 5.25, 3)
     assert e.call.startswith("fmi2SetReal(I_re[1], ") and e.call.endswith("load_scale)")
     assert "load_scale = nan" in e.message
-    assert py.steps == co.steps == 10500
+    assert py.steps == co.steps == 10500 + 1  # the step after TSW4's 5 s is two halves
     pd.testing.assert_frame_equal(py.data, co.data, check_exact=True)
     assert co.data.index[-1] == pytest.approx(5.245)
     for name in ("results.parquet", "error.json"):
@@ -153,7 +157,7 @@ def test_a_run_that_fails_midway(tmp_path):
         ).read_bytes()
 
 
-def generators(engine, link, ordering="feedthrough"):
+def generators(engine, link, ordering="feedthrough", parts=1):
     start = checks.sg_operating_point()
     comps = [
         Component("sg1", fmu_path("SynchronousGenerator"), dict(start)),
@@ -167,8 +171,9 @@ def generators(engine, link, ordering="feedthrough"):
     signals = [Signal("sg1", "V_im", lambda t: v_im + 0.05 * math.sin(40 * t))]
     rec = [("sg1", "P_e"), ("sg1", "dFR"), ("sg2", "dFR"), ("sg2", "omega")]
     return Master(
-        comps, conns, step=H, ordering=ordering, record=rec, signals=signals, engine=engine
-    )
+        comps, conns, step=H, ordering=ordering, record=rec, signals=signals, engine=engine,
+        event_substeps=parts,
+    )  # fmt: skip
 
 
 @pytest.mark.parametrize("ordering", ["feedthrough", "jacobi"])
@@ -182,11 +187,16 @@ def generators(engine, link, ordering="feedthrough"):
         {"jitter": 1e-3, "loss": 0.1, "seed": 2},  # zero delay, off-grid arrivals
     ],
 )
-def test_small_systems_agree_bit_for_bit(link, ordering):
+@pytest.mark.parametrize("parts", [1, 3])
+def test_small_systems_agree_bit_for_bit(link, ordering, parts):
+    """parts: the steps after the two event points in three (inner points between a delay
+    line's sends and a time signal's knots)."""
     events = [Event(0.0123456, "sg2", "V_im", 0.01), Event(0.05, "sg1", {"dFR": 0.0}, None)]
-    runs = [generators(e, LinkModel(**link), ordering).run(0.1, events=events) for e in ENGINES]
+    runs = [
+        generators(e, LinkModel(**link), ordering, parts).run(0.1, events=events) for e in ENGINES
+    ]
     assert all(r.ok for r in runs), [r.error for r in runs]
-    assert runs[0].steps == runs[1].steps == 101
+    assert runs[0].steps == runs[1].steps == 101 + 2 * (parts - 1)
     pd.testing.assert_frame_equal(runs[0].data, runs[1].data, check_exact=True)
 
 

@@ -225,7 +225,8 @@ def test_runs_are_stored_and_a_failing_run_does_not_stop_the_sweep(local_sweep):
     assert data["time"].iloc[-1] == pytest.approx(6.5)
     rec = json.loads((ok / "metrics.json").read_text())
     assert rec["status"] == "ok" and rec["error"] is None
-    assert rec["steps"] == round(6.5 / runs[0].scenario.step)
+    # the grid's steps, and one more: the step after TSW4 closes (5 s) is taken in halves
+    assert rec["steps"] == round(6.5 / runs[0].scenario.step) + 1
     # the metrics are the metrics module's on the stored results
     from orchestrator.microgrid import metrics
 
