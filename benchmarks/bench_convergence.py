@@ -353,13 +353,20 @@ def decimation_for(step: float, grid: float) -> int:
 
 
 def default_substep() -> float:
-    """The DG FMUs' default sub-step ``h_int`` in seconds (they must agree).
+    """The DGs' sub-step ``h_int`` in a built microgrid in seconds (the builder's, else the
+    FMUs' own default; the two kinds must agree).
 
     Returns
     -------
     float
     """
-    values = {kind: float(fmus.start_values(kind)["h_int"]) for kind in DG_KINDS}
+    values = {
+        kind: float(
+            builder.MICROGRID_PARAMETERS.get(kind, {}).get("h_int")
+            or fmus.start_values(kind)["h_int"]
+        )
+        for kind in DG_KINDS
+    }
     if len(set(values.values())) != 1:
         raise RuntimeError(f"the DG kinds have different default sub-steps: {values}")
     return next(iter(values.values()))

@@ -10,6 +10,9 @@ Prints the wall times of:
 - the Python engine (the reference loop);
 - libcosim with ``numWorkerThreads="0"`` (inline) and with its default thread pool;
 
+and libcosim inline at the step it needs for the 1 mHz criterion (``jacobi.jacobi_step``:
+its Jacobi algorithm holds the inputs over the step; README.md has the table) on the first
+``--window`` seconds, against the compiled engine per simulated second at its default step;
 then the "FMU floor" (the time spent inside the unit FMUs' calls, measured by the core in a
 profiled run of the compiled engine), the core's own overhead per FMU per communication step
 (compiled wall minus floor), the real-time factors, and the issue's targets (compiled <= 0.6 x
@@ -25,7 +28,7 @@ the compiled engine's real-time factor (target >= 200 x on an idle machine) with
 apart; ``--one-core`` runs only this part.  Before it, the units' FMI 2.0 and FMI 3.0 builds
 side by side (wall, floor, the core's overhead per FMU per step).
 
-Run: ``python benchmarks/bench_master.py [--stop 110] [--one-core]``.
+Run: ``python benchmarks/bench_master.py [--stop 110] [--window 0.5] [--one-core]``.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from orchestrator.cosim import core, interop
 from orchestrator.microgrid import builder as microgrid
 from orchestrator.microgrid import scenario
 from orchestrator.studies import export
+from orchestrator.studies.jacobi import jacobi_step
 
 
 def timed(system, scn, engine: str, profile: bool = False):
@@ -58,6 +62,12 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--stop", type=float, default=110.0)
     ap.add_argument("--one-core", action="store_true", help="only the one-core study")
+    ap.add_argument(
+        "--window",
+        type=float,
+        default=0.5,
+        help="simulated seconds of libcosim at its own 1 mHz step (default 0.5)",
+    )
     args = ap.parse_args()
     if args.one_core:
         study_on_one_core(args.stop)
@@ -102,6 +112,16 @@ def main() -> int:
                 out, scn.stop_time, scn.step, system.events, sample_every=scn.stop_time
             )
             walls[label] = time.perf_counter() - t0
+        h_1mhz = jacobi_step()
+        window = h_1mhz * round(args.window / h_1mhz)
+        fine = Path(tmp) / "ssp-1mHz"
+        export.export_ssp(scn.with_changes(ordering="jacobi", step=h_1mhz), fine, system=system)
+        t0 = time.perf_counter()
+        interop.run_libcosim(
+            fine, window, h_1mhz, [e for e in system.events if e.time < window],
+            sample_every=window,
+        )  # fmt: skip
+        own_wall = time.perf_counter() - t0
     # the floor: three profiled runs, the one that ran fastest
     profiled = min(
         (timed(system, scn, "compiled", profile=True) for _ in range(3)), key=lambda x: x[0]
@@ -120,6 +140,13 @@ def main() -> int:
             f"{scn.stop_time / w:12.1f}"
         )
     wall = walls["compiled engine (feedthrough + extrapolation)"]
+    per_s, own_per_s = wall / scn.stop_time, own_wall / window
+    print(
+        f"  libcosim inline at its own 1 mHz step h = {h_1mhz * 1e6:g} us (README.md), "
+        f"{window:g} s: {own_wall:.2f} s = {own_per_s:.2f} s per simulated second; the "
+        f"compiled engine at h = {scn.step * 1e3:g} ms: {per_s * 1e3:.2f} ms per simulated "
+        f"second: {per_s / own_per_s:.2e} x libcosim at the same accuracy"
+    )
     print(
         f"  profiled compiled run: {prof_wall:.2f} s, of it set-up {p['setup_wall_s']:.2f} s "
         f"(description, loading, initialization) and steps {p['loop_wall_s']:.2f} s"

@@ -75,7 +75,14 @@ EVENT_SUBSTEPS = 2
 #: flow holding both voltages circulate 0.42 and 0.49 pu of reactive power (4 to 5 times the
 #: IG ratings).  A microgrid file's ``mode = "PV"`` gives an IG its voltage control back
 #: (``DG.parameters``, which come after these).
-MICROGRID_PARAMETERS = {"InverterGenerator": {"K_pV": 0.0, "K_iV": 0.0}}
+#: The DGs' RK4 sub-step ``h_int`` is 1.25 ms (the FMUs' own default is 0.5 ms): at the
+#: default step of 2.5 ms two sub-steps per step, one in each half of the step after an
+#: event, as accurate as 0.5 ms at these steps and within their RK4 bound of about 2.8 ms
+#: (docs/convergence.md, "The DG sub-step").
+MICROGRID_PARAMETERS = {
+    "SynchronousGenerator": {"h_int": 1.25e-3},
+    "InverterGenerator": {"K_pV": 0.0, "K_iV": 0.0, "h_int": 1.25e-3},
+}
 
 #: Table IV: parameters that differ from Table II, per case and FMU kind
 CASE_PARAMETERS = {

@@ -10,7 +10,7 @@ Examples
 --------
 >>> s = Scenario.from_dict({"name": "x", "case": 2, "stop_time": 1.0})
 >>> s.case, s.step, s.ordering
-(2, 0.00125, 'feedthrough')
+(2, 0.0025, 'feedthrough')
 >>> Scenario.from_dict({"nmae": "x"})  # doctest: +ELLIPSIS, +IGNORE_EXCEPTION_DETAIL
 Traceback (most recent call last):
 ...
@@ -39,11 +39,12 @@ __all__ = [
 ]
 
 #: the default communication step (the convergence study in docs/convergence.md): the
-#: largest whose COI-frequency error is below 1 mHz with the second-order coupling that
-#: divides the Supervisor's sample period (0.5 s) and the 5 ms recording interval
-DEFAULT_STEP = 1.25e-3
+#: largest whose COI-frequency error is below 1 mHz with the second-order coupling (the
+#: step after each event in two halves) that divides the Supervisor's sample period
+#: (0.5 s) and the 5 ms recording interval
+DEFAULT_STEP = 2.5e-3
 #: the default decimation: a record every 5 ms at the default step
-DEFAULT_DECIMATION = 4
+DEFAULT_DECIMATION = 2
 #: the scenario's ``extrapolation`` values (orchestrator.microgrid.builder.coupling)
 EXTRAPOLATIONS = ("derotated", "phasor", "none")
 

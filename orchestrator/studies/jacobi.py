@@ -149,7 +149,7 @@ def importer_notes(step: float, case: int | None = None) -> dict[str, str]:
         f"system at h = {step * 1e3:g} ms gets a COI frequency up to {figures} off the "
         "project's reference on the single-event study (TSW4 closes at 5 s, SSW1 opens at "
         f"15 s; libcosim runs, {how}); {need}.  `mgcosim run` (feedthrough ordering, "
-        "second-order input extrapolation) meets it at its default step, 1.25 ms."
+        "second-order input extrapolation) meets it at its default step, 2.5 ms."
     )
     return {"jacobi-importer": jac, "system-fmu": SYSTEM_FMU_NOTE}
 

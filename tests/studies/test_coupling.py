@@ -15,7 +15,9 @@ at the same steps (compiled engine) with the first-order one ``2 f(h/2) - f(h)``
 Checked: flat before the operation; the two references agree far below the errors under
 test; the method's error falls by about 4 when h halves (2 -> 1 ms), the rotation's by
 about 2 (1 -> 0.5 ms); at 1 ms the method has less than half the rotation's error at
-0.5 ms, and at 2 ms it meets the 1 mHz criterion.
+0.5 ms, and at 2 ms it meets the 1 mHz criterion; at the default step (2.5 ms) the shipped
+coupling, with the step after the event in two halves, meets it too, with less than half the
+error of the same step taken whole.
 """
 
 from __future__ import annotations
@@ -47,7 +49,8 @@ def freq() -> dict[tuple[str, float], pd.Series]:
     op = Operation(time=T_OP, switch=first.switch, action=first.action, ffc=first.ffc)
     scn = base.with_changes(case=1, stop_time=STOP, operations=(op,))
     sets = ffc.sets_for(scn)
-    plan = [("derotated", h) for h in (2e-3, 1e-3, *REF_STEPS)]
+    plan = [("derotated", h) for h in (scenario.DEFAULT_STEP, 2e-3, 1e-3, *REF_STEPS)]
+    plan.append(("derotated@1", scenario.DEFAULT_STEP))  # the step after the event whole
     plan += [("rotation", h) for h in (1e-3, 5e-4, *REF_STEPS)]
     out = {}
     for method, h in plan:
@@ -79,7 +82,7 @@ def test_second_order_on_the_microgrid(freq):
     second, first = _refs(freq)
     agree = _max(second, first)
     e = {
-        (m, h): _max(f, first if m == "derotated" else second)
+        (m, h): _max(f, first if m.startswith("derotated") else second)
         for (m, h), f in freq.items()
         if h not in REF_STEPS
     }
@@ -94,6 +97,19 @@ def test_second_order_on_the_microgrid(freq):
     assert 1.6 < e[("rotation", 1e-3)] / e[("rotation", 5e-4)] < 2.4  # 2 for first order
     assert e[("derotated", 1e-3)] < 0.5 * e[("rotation", 5e-4)]
     assert e[("derotated", 2e-3)] < 1e-3  # the 1 mHz criterion at 2 ms
+
+
+def test_the_default_step_meets_1_mhz_with_the_step_after_the_event_in_halves(freq):
+    """At the default step the shipped coupling (the step after each event point in two
+    halves, builder.EVENT_SUBSTEPS) meets the 1 mHz criterion, and is closer to the
+    references than the same method with that step whole."""
+    second, first = _refs(freq)
+    h = scenario.DEFAULT_STEP
+    split, whole = _max(freq[("derotated", h)], first), _max(freq[("derotated@1", h)], first)
+    print(f"derotated at h = {h * 1e3:g} ms: {split * 1e3:.4g} mHz, whole: {whole * 1e3:.4g} mHz")
+    assert builder.EVENT_SUBSTEPS == 2
+    assert split < 1e-3
+    assert split < 0.5 * whole  # measured: 0.3723 against 1.032 mHz
 
 
 @pytest.mark.parametrize("fmi_version", [2, 3])

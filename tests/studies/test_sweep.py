@@ -252,7 +252,7 @@ def test_runs_are_stored_and_a_failing_run_does_not_stop_the_sweep(local_sweep):
 
 
 def test_what_a_run_keeps_is_the_sweep_files_choice(tmp_path):
-    # decimation 1: n = 6.5 s / h + 1 rows (5201 at 1.25 ms), more than the envelope's 2 x 1000
+    # decimation 1: n = 6.5 s / h + 1 rows (2601 at 2.5 ms), more than the envelope's 2 x 1000
     base = short_single_event().with_changes(decimation=1)
     n = round(base.stop_time / base.step) + 1
     b = -(-n // 1000)  # rows per bin: ceil(n / 1000)

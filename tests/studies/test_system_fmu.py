@@ -42,7 +42,7 @@ from orchestrator.microgrid import scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 SINGLE_EVENT = ROOT / "scenarios" / "single_event.toml"
-H_IMPORTER = 0.01  # the importers' own step: 8 internal steps of 1.25 ms
+H_IMPORTER = 0.01  # the importers' own step: 4 internal steps of 2.5 ms
 F0 = 60.0  # sup.f_coi is in pu of f0: differences are compared in Hz
 
 
