@@ -31,7 +31,13 @@ import numpy as np
 from orchestrator.analysis import mgmodel, responses
 from orchestrator.analysis.mgmodel import OperationModel, operation_model, power_flow_dpl
 from orchestrator.cosim import fmus, linearize, timeline
-from orchestrator.cosim.cache import ContentCache, file_digest, source_digest, versions
+from orchestrator.cosim.cache import (
+    ContentCache,
+    cache_dir,
+    file_digest,
+    source_digest,
+    versions,
+)
 from orchestrator.microgrid import builder, network, user_dg
 
 if TYPE_CHECKING:
@@ -429,7 +435,7 @@ def design_for_scenario(scn):
     return ffc_sets
 
 
-def prepare(scenarios) -> dict[str, int]:
+def prepare(scenarios, workers: int = 1) -> dict[str, int]:
     """Compute (or find in the cache) the set-up of many runs before they start.
 
     For a sweep's parent process: each run's operating point, Norton admittances and
@@ -442,12 +448,37 @@ def prepare(scenarios) -> dict[str, int]:
     Parameters
     ----------
     scenarios : iterable of orchestrator.microgrid.scenario.Scenario
+    workers : int
+        Processes that share the work: the scenarios in this many consecutive slices, the
+        first in this process, the others in as many spawned processes (a sweep's grid
+        varies its first field slowest, so consecutive runs share their designs and each
+        design is computed in one process).  1 (the default): all here.
 
     Returns
     -------
     dict
         ``{"scenarios": n, "refused": k}``.
     """
+    import concurrent.futures
+    import multiprocessing
+
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers = {workers!r} must be a positive integer")
+    scns = list(scenarios)
+    # the processes share their designs through the disk cache only
+    n = min(workers, len(scns)) if cache_dir() is not None else 1
+    if n <= 1:
+        return _prepare(scns)
+    slices = [scns[k * len(scns) // n : (k + 1) * len(scns) // n] for k in range(n)]
+    ctx = multiprocessing.get_context("spawn")  # no fork of a process with threads
+    with concurrent.futures.ProcessPoolExecutor(n - 1, mp_context=ctx) as pool:
+        others = [pool.submit(_prepare, part) for part in slices[1:]]
+        counts = [_prepare(slices[0])] + [f.result() for f in others]
+    return {k: sum(c[k] for c in counts) for k in ("scenarios", "refused")}
+
+
+def _prepare(scenarios) -> dict[str, int]:
+    """:func:`prepare` in this process."""
     from orchestrator.microgrid.scenario import ScenarioError
 
     n = refused = 0

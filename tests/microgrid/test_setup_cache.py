@@ -608,3 +608,26 @@ def test_prepare_computes_each_design_once(cache_dir):
     assert ffc.prepare(runs) == {"scenarios": 5, "refused": 1}
     assert ffc._DESIGN_CACHE.stats["misses"] == 2 * 2
     assert len(list((cache_dir / "ffc-design").rglob("*.json"))) == 4
+
+
+def test_prepare_shares_the_designs_out_between_processes(cache_dir):
+    """workers = 2: the first slice of the runs is prepared here, the rest in a spawned
+    process; the designs of both reach the disk cache, each computed once, and the refused
+    scenario is counted where it is."""
+    base = scenario.load(SINGLE_EVENT).with_changes(case=1)
+    runs = [
+        base,
+        base.with_changes(communication__delay=0.2),
+        base.with_changes(ffc__error=0.4),
+        base.with_changes(ffc__error=0.4, communication__delay=0.1),
+        base.with_changes(start_topology=("TSW4",), operations=base.operations[:1]),
+    ]
+    assert ffc.prepare(runs, workers=2) == {"scenarios": 5, "refused": 1}
+    # here: e = 0 (two operations); the other process: e = 0.4
+    assert ffc._DESIGN_CACHE.stats["misses"] == 2
+    assert len(list((cache_dir / "ffc-design").rglob("*.json"))) == 4
+    builder.build(runs[2], ffc.sets_for(runs[2]))  # found on disk, not designed again
+    assert ffc._DESIGN_CACHE.stats["misses"] == 2
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match=f"workers = {bad!r} must be a positive integer"):
+            ffc.prepare(runs, workers=bad)

@@ -173,7 +173,7 @@ def run_sweep(
             # workers read it from the disk cache, so none of them designs an FFC
             from orchestrator.analysis import ffc
 
-            ffc.prepare(r.scenario for r in todo)
+            ffc.prepare([r.scenario for r in todo], workers=1 if scheduler else workers)
         if todo:
             pool = _DaskPool(scheduler, connect_timeout) if scheduler else _LocalPool(workers)
         n_ok = sum(rec["status"] == "ok" for rec in records.values())
