@@ -452,7 +452,8 @@ def prepare(scenarios, workers: int = 1) -> dict[str, int]:
         Processes that share the work: the scenarios in this many consecutive slices, the
         first in this process, the others in as many spawned processes (a sweep's grid
         varies its first field slowest, so consecutive runs share their designs and each
-        design is computed in one process).  1 (the default): all here.
+        design is computed in one process); fewer when there are fewer than two scenarios
+        per process that differ in more than their link.  1 (the default): all here.
 
     Returns
     -------
@@ -460,13 +461,21 @@ def prepare(scenarios, workers: int = 1) -> dict[str, int]:
         ``{"scenarios": n, "refused": k}``.
     """
     import concurrent.futures
+    import dataclasses
     import multiprocessing
 
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers = {workers!r} must be a positive integer")
     scns = list(scenarios)
-    # the processes share their designs through the disk cache only
-    n = min(workers, len(scns)) if cache_dir() is not None else 1
+    # what a design depends on: the scenario but its link (a run's delays and losses) and
+    # its labels; a
+    # process costs its start and its import of python-control (about 2 s), so it is worth
+    # it only with two of those or more to prepare; they share designs through the disk
+    # cache only
+    distinct = {
+        dataclasses.replace(scn, communication=None, name="", description="") for scn in scns
+    }
+    n = min(workers, len(distinct) // 2) if cache_dir() is not None else 1
     if n <= 1:
         return _prepare(scns)
     slices = [scns[k * len(scns) // n : (k + 1) * len(scns) // n] for k in range(n)]

@@ -613,21 +613,28 @@ def test_prepare_computes_each_design_once(cache_dir):
 def test_prepare_shares_the_designs_out_between_processes(cache_dir):
     """workers = 2: the first slice of the runs is prepared here, the rest in a spawned
     process; the designs of both reach the disk cache, each computed once, and the refused
-    scenario is counted where it is."""
+    scenarios are counted where they are.  With fewer than two scenarios per process that
+    differ in more than their link, one process does it all."""
     base = scenario.load(SINGLE_EVENT).with_changes(case=1)
+    refused = {"start_topology": ("TSW4",), "operations": base.operations[:1]}
     runs = [
         base,
         base.with_changes(communication__delay=0.2),
+        base.with_changes(**refused),
         base.with_changes(ffc__error=0.4),
         base.with_changes(ffc__error=0.4, communication__delay=0.1),
-        base.with_changes(start_topology=("TSW4",), operations=base.operations[:1]),
+        base.with_changes(ffc__error=0.4, **refused),
     ]
-    assert ffc.prepare(runs, workers=2) == {"scenarios": 5, "refused": 1}
+    assert ffc.prepare(runs, workers=2) == {"scenarios": 6, "refused": 2}
     # here: e = 0 (two operations); the other process: e = 0.4
     assert ffc._DESIGN_CACHE.stats["misses"] == 2
     assert len(list((cache_dir / "ffc-design").rglob("*.json"))) == 4
-    builder.build(runs[2], ffc.sets_for(runs[2]))  # found on disk, not designed again
+    builder.build(runs[3], ffc.sets_for(runs[3]))  # found on disk, not designed again
     assert ffc._DESIGN_CACHE.stats["misses"] == 2
+    # three that differ in more than their link: one process
+    more = [base.with_changes(ffc__error=0.2), base.with_changes(ffc__error=0.2, **refused)]
+    assert ffc.prepare(runs[:2] + more, workers=2) == {"scenarios": 4, "refused": 1}
+    assert ffc._DESIGN_CACHE.stats["misses"] == 2 + 2  # e = 0.2 designed here
     for bad in (0, 1.5, True):
         with pytest.raises(ValueError, match=f"workers = {bad!r} must be a positive integer"):
             ffc.prepare(runs, workers=bad)
