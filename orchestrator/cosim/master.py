@@ -721,6 +721,16 @@ class Master:
         for e in events:
             if not (start_time <= e.time <= stop_time):
                 raise ValueError(f"event {e} is outside [{start_time}, {stop_time}]")
+        if self.event_substeps > 1:
+            fixed = [
+                c.name for c in self.components if not unit_info(c.name, c.fmu).caps.variable_step
+            ]
+            if fixed:
+                raise ValueError(
+                    f"event_substeps = {self.event_substeps}: {', '.join(fixed)} declare(s) "
+                    "canHandleVariableCommunicationStepSize = false, so their step cannot be "
+                    "taken in parts (use event_substeps = 1)"
+                )
         if self.engine == "compiled":
             result = core.run_compiled(
                 self.components,

@@ -42,6 +42,7 @@ from orchestrator.cosim.master import (
     Signal,
 )
 from orchestrator.cosim.results import ColumnMap
+from orchestrator.cosim.units import unit_info
 from orchestrator.microgrid import network, user_dg
 from orchestrator.microgrid.scenario import Scenario, ScenarioError
 
@@ -760,11 +761,13 @@ def coupling(system: System, scn: Scenario) -> dict:
             "extrapolation": "rotation",
             "extrapolated_inputs": (),
         }
+    # a user's FMU that cannot vary its step takes the step after an event whole
+    variable = all(unit_info(c.name, c.fmu).caps.variable_step for c in system.components)
     return {
         "rotating_inputs": rotating_inputs(system),
         "extrapolation": "derotated",
         "extrapolated_inputs": extrapolated_inputs(system),
-        "event_substeps": EVENT_SUBSTEPS,
+        "event_substeps": EVENT_SUBSTEPS if variable else 1,
     }
 
 

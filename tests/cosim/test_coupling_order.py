@@ -21,7 +21,9 @@ switching; bad extrapolation settings are refused alike by both.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -190,6 +192,29 @@ def test_the_parts_are_steps_that_record_nothing(units):
         before = whole.data.index <= T_EVENT  # the same run up to the first event
         assert split.data[before].equals(whole.data[before])
         assert not np.allclose(split.data.to_numpy(), whole.data.to_numpy(), rtol=0, atol=1e-7)
+
+
+@pytest.mark.parametrize("engine", ["python", "compiled"])
+def test_a_unit_that_cannot_vary_its_step_is_not_split(units, tmp_path, engine):
+    """canHandleVariableCommunicationStepSize = false: the master refuses to take a step of
+    that unit in parts (naming it) and runs it with the steps whole."""
+    fixed = tmp_path / "LagFixed.fmu"
+    with zipfile.ZipFile(units["Lag"]) as src, zipfile.ZipFile(fixed, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                flag = b'canHandleVariableCommunicationStepSize="true"'
+                assert flag in data
+                data = data.replace(flag, b'canHandleVariableCommunicationStepSize="false"')
+            dst.writestr(item, data)
+    m = master(units, 0.01, "derotated", engine=engine, parts=2)
+    m.components[0] = dataclasses.replace(m.components[0], fmu=fixed)
+    events = [Event(T_EVENT, "link", "s", S_AFTER)]
+    with pytest.raises(ValueError, match=r"event_substeps = 2: a declare\(s\) canHandleVariable"):
+        m.run(STOP, events)
+    m.event_substeps = 1
+    r = m.run(STOP, events)
+    assert r.ok and r.steps == 100, (r.error, r.steps)
 
 
 @pytest.mark.parametrize("method", ["difference", "derotated"])
