@@ -18,12 +18,18 @@ Writes into OUT:
 grid on the single-event study) that finishes in minutes on 2 cores.  While it runs, one
 line per study step on stderr says which runs, how many remain and the time left
 (:mod:`orchestrator.studies.progress`).
+
+The analysis job needs nothing of the other studies: with more than one worker (the
+default on a machine of two cores or more) it runs in a process of its own beside them,
+from the start, and its line gives its own wall time.
 """
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import json
+import multiprocessing
 import os
 import time
 from pathlib import Path
@@ -81,6 +87,14 @@ def _status(res) -> str:
 
 def _run_cost(scn: scenario.Scenario) -> float:
     return RUN_SETUP_S + RUN_S_PER_SIM_S * scn.stop_time
+
+
+def _analysis(out: Path, quick: bool) -> tuple[dict, float]:
+    """The analyze job (Table I, Figs. 3-5) and its wall seconds: a process's task."""
+    from orchestrator.analysis import analyze
+
+    t0 = time.perf_counter()
+    return analyze.analyze(out, quick=quick, progress=False), time.perf_counter() - t0
 
 
 def _cases(
@@ -193,9 +207,10 @@ def reproduce(
     quick : bool
         The reduced studies (minutes on 2 cores).
     workers : int, optional
-        Local worker processes of the robustness sweep.
+        Local worker processes of the robustness sweep (default: one per core); more than
+        one: the analysis job runs in a process of its own beside the other studies.
     scheduler : str, optional
-        Dask scheduler address for the sweep.
+        Dask scheduler address for the sweep (the analysis job then runs here, last).
     progress : bool
         One line per study step on stderr (which study, how many steps after it, the time
         left); on a terminal also the progress bars of the runs and sweeps.
@@ -214,6 +229,25 @@ def reproduce(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
+    beside = None  # the analysis job's process (a spawned one: no fork of threads)
+    if scheduler is None and (workers or os.cpu_count() or 1) > 1:
+        beside = concurrent.futures.ProcessPoolExecutor(
+            1, mp_context=multiprocessing.get_context("spawn")
+        )
+    try:
+        analysis = beside.submit(_analysis, out / "analysis", quick) if beside else None
+        summary = _reproduce(out, quick, workers, scheduler, progress, t_start, analysis)
+    except BaseException:
+        if beside is not None:  # the failure is not held up by the analysis still running
+            beside.shutdown(wait=False, cancel_futures=True)
+        raise
+    if beside is not None:
+        beside.shutdown()
+    return summary
+
+
+def _reproduce(out, quick, workers, scheduler, progress, t_start, analysis) -> dict:
+    """:func:`reproduce` with the analysis job's future (None: run it here, last)."""
     se = _scenario("single_event")
     rs = _scenario("restoration")
     if quick:
@@ -286,10 +320,15 @@ def reproduce(
     summary["robustness"] = rob
 
     # Table I, Figs. 3-5
-    from orchestrator.analysis import analyze
+    if analysis is None:
+        from orchestrator.analysis import analyze
 
-    with prog.step():
-        summary["analysis"] = analyze.analyze(out / "analysis", quick=quick, progress=bars)
+        with prog.step():
+            summary["analysis"] = analyze.analyze(out / "analysis", quick=quick, progress=bars)
+    else:
+        with prog.step():
+            summary["analysis"], own_wall = analysis.result()
+        prog.wall[-1] = own_wall  # it ran beside the others: its own time, not the wait
     summary["wall_time_s"] = time.perf_counter() - t_start
     summary["studies"] = prog.studies()
     write_report(out, summary, table_v, table_vi, ratios, rs, se=se)
