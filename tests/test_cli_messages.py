@@ -202,9 +202,13 @@ def test_version_names_the_package_the_fmus_and_the_core(capsys):
     assert not REPR.search(out)
 
 
-def test_version_is_also_python_m_orchestrator():
+def test_version_is_also_python_m_orchestrator(tmp_path):
+    # run outside the source tree, so -m finds the installed package (Python 3.10 has no -P)
     res = subprocess.run(
-        [sys.executable, "-P", "-m", "orchestrator", "--version"], capture_output=True, text=True
+        [sys.executable, "-m", "orchestrator", "--version"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
     )
     assert res.returncode == 0, res.stderr
     assert res.stdout.startswith(f"mgcosim {_pyproject_version()}")

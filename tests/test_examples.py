@@ -18,8 +18,10 @@ def test_there_is_an_example_to_start_from():
 
 @pytest.mark.parametrize("script", sorted(EXAMPLES.glob("*.py")), ids=lambda p: p.name)
 def test_example_runs(script, tmp_path):
+    # the script's folder (examples/) is put on sys.path, the source tree is not; the
+    # installed package is imported (Python 3.10 has no -P)
     res = subprocess.run(
-        [sys.executable, "-P", str(script), "--out", str(tmp_path / "out")],
+        [sys.executable, str(script), "--out", str(tmp_path / "out")],
         capture_output=True,
         text=True,
         timeout=600,

@@ -33,10 +33,12 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce") / "mgcosim-report"
+    # outside the source tree, so -m finds the installed package (Python 3.10 has no -P)
     res = subprocess.run(
-        [sys.executable, "-P", "-m", "orchestrator", "reproduce", "--quick", "--out", str(out)],
+        [sys.executable, "-m", "orchestrator", "reproduce", "--quick", "--out", str(out)],
         capture_output=True,
         timeout=1800,
+        cwd=out.parent,
     )
     # bytes decoded as they are: text mode would turn every carriage return into a newline
     stdout, stderr = res.stdout.decode(), res.stderr.decode()

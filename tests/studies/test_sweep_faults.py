@@ -157,10 +157,11 @@ def test_a_hung_run_times_out_on_the_local_pool(tmp_path):
 
 
 def test_run_timeout_from_the_command_line_ends_a_real_run(tmp_path):
-    """`--run-timeout 1` on the 110 s restoration scenario (seconds of wall time even on
-    the fastest engine): the real run is ended and recorded, exit status 1."""
+    """`--run-timeout 1` on the 110 s restoration scenario at a step of 0.1 ms (1.1 million
+    steps: ten seconds and more of wall time; at the default step it can end within 1 s):
+    the real run is ended and recorded, exit status 1."""
     (tmp_path / "s.toml").write_text(
-        f'scenario = "{RESTORATION}"\nrun_timeout = 600\n[grid]\ncase = [2]\n'
+        f'scenario = "{RESTORATION}"\nrun_timeout = 600\n[set]\nstep = 0.0001\n[grid]\ncase = [2]\n'
     )
     assert sweep.load_spec(tmp_path / "s.toml").run_timeout == 600
     cmd = [sys.executable, "-m", "orchestrator.studies.sweep", str(tmp_path / "s.toml")]
