@@ -150,8 +150,16 @@ def _robustness_grid(quick: bool) -> tuple[scenario.Scenario, list[float], list[
 
 
 def _robustness(
-    out: Path, quick: bool, workers, scheduler, progress, step=contextlib.nullcontext
+    out: Path,
+    quick: bool,
+    workers,
+    scheduler,
+    progress,
+    step=contextlib.nullcontext,
+    known: pd.DataFrame | None = None,
 ) -> tuple[pd.DataFrame, dict]:
+    """The Fig. 12 sweep and its ratios to cases 2-4; ``known``: the table of a study of the
+    same base scenario (cases 2-4 already run), else they are run here."""
     from orchestrator.studies import sweep
 
     base, e_values, d_values = _robustness_grid(quick)
@@ -160,12 +168,22 @@ def _robustness(
         df = sweep.run_sweep(
             grid, out / "case1", workers=workers, scheduler=scheduler, progress=progress
         )
-    refs = sweep.SweepSpec(base, runs=[{"case": c} for c in (2, 3, 4)])
-    with step():
-        rf = sweep.run_sweep(
-            refs, out / "reference", workers=workers, scheduler=scheduler, progress=progress
-        )
-    ref = {int(r["case"]): r for _, r in rf.iterrows()}
+    if known is not None:
+        ref = {
+            c: {
+                "df_pk": known.loc[c, "df_pk"],
+                "df_rms": known.loc[c, "df_rms"],
+                "status": "ok" if known.loc[c, "ok"] else known.loc[c, "status"],
+            }
+            for c in (2, 3, 4)
+        }
+    else:
+        refs = sweep.SweepSpec(base, runs=[{"case": c} for c in (2, 3, 4)])
+        with step():
+            rf = sweep.run_sweep(
+                refs, out / "reference", workers=workers, scheduler=scheduler, progress=progress
+            )
+        ref = {int(r["case"]): r for _, r in rf.iterrows()}
     ratios = df[["e", "dT_d", "status", "df_pk", "df_rms"]].copy()
     ratios.loc[ratios["status"] != "ok", ["df_pk", "df_rms"]] = np.nan
     for c in (2, 3, 4):
@@ -253,10 +271,28 @@ def _reproduce(out, quick, workers, scheduler, progress, t_start, analysis) -> d
     if quick:
         rs, _ = overrides.shortened(rs, 55.0)
     rob_base, e_values, d_values = _robustness_grid(quick)
+    # the study whose scenario is Fig. 12's base: its cases 2-4 are Fig. 12's references
+    rob_known = next(
+        (
+            name
+            for name, scn in (("single_event", se), ("restoration", rs))
+            if provenance.scenario_digest(scn) == provenance.scenario_digest(rob_base)
+        ),
+        None,
+    )
     from orchestrator.analysis import smallsignal
 
     prog = StudyProgress(
-        _plan(se, rs, rob_base, len(e_values) * len(d_values), quick, workers, scheduler),
+        _plan(
+            se,
+            rs,
+            rob_base,
+            len(e_values) * len(d_values),
+            quick,
+            workers,
+            scheduler,
+            rob_known is None,
+        ),  # fmt: skip
         enabled=progress,
     )
     bars = prog.bars  # the runs' and sweeps' own bars on a terminal only
@@ -315,7 +351,13 @@ def _reproduce(out, quick, workers, scheduler, progress, t_start, analysis) -> d
     summary["fig8"] = {name: v[2] for name, v in fig8.items()}
 
     # Fig. 12
-    ratios, rob = _robustness(out / "robustness", quick, workers, scheduler, bars, prog.step)
+    # Fig. 12's cases 2-4 are those of the study of the same scenario, when there is one
+    known = {"single_event": table_v, "restoration": table_vi}.get(rob_known)
+    ratios, rob = _robustness(
+        out / "robustness", quick, workers, scheduler, bars, prog.step, known=known
+    )
+    if rob_known is not None:
+        rob["reference_from"] = rob_known
     rob["stats"] = robustness_stats(ratios, rob["e"], rob["dT_d"])
     summary["robustness"] = rob
 
@@ -336,8 +378,11 @@ def _reproduce(out, quick, workers, scheduler, progress, t_start, analysis) -> d
     return summary
 
 
-def _plan(se, rs, rob_base, n_grid: int, quick: bool, workers, scheduler) -> list[Step]:
-    """The steps of :func:`reproduce` in the order it runs them, with their expected cost."""
+def _plan(
+    se, rs, rob_base, n_grid: int, quick: bool, workers, scheduler, references: bool = True
+) -> list[Step]:
+    """The steps of :func:`reproduce` in the order it runs them, with their expected cost
+    (``references``: Fig. 12's cases 2-4 are run as a sweep of their own)."""
     from orchestrator.analysis import smallsignal
 
     pool = 1 if scheduler else max(1, workers or os.cpu_count() or 1)
@@ -345,7 +390,9 @@ def _plan(se, rs, rob_base, n_grid: int, quick: bool, workers, scheduler) -> lis
     steps = [Step(SINGLE_EVENT, f"case {c}", _run_cost(se) + ffc.get(c, 0)) for c in (1, 2, 3, 4)]
     steps += [Step(RESTORATION, f"case {c}", _run_cost(rs) + ffc.get(c, 0)) for c in (1, 2, 3, 4)]
     steps += [Step(FIG8, name, FIG8_S) for name in smallsignal.FIG8_OPERATIONS]
-    for label, n in ((f"case 1 over the e x dT_d grid, {n_grid} runs", n_grid), ("cases 2-4", 3)):
+    sweeps = [(f"case 1 over the e x dT_d grid, {n_grid} runs", n_grid)]
+    sweeps += [("cases 2-4", 3)] if references else []
+    for label, n in sweeps:
         steps.append(
             Step(ROBUSTNESS, label, SWEEP_START_S + n * _run_cost(rob_base) / min(pool, n))
         )
