@@ -220,21 +220,14 @@ def make_master(system: builder.System, s: scenario.Scenario, cand: Candidate) -
                         for x in extrapolated_inputs(system, cand.inputs)
                         if x.variable == "dFR"},
         }  # fmt: skip
-    return cls(
-        system.components,
-        system.connections,
-        step=s.step,
-        ordering=s.ordering,
-        record=system.record,
-        decimation=s.decimation,
-        signals=system.signals,
-        rotating_inputs=builder.rotating_inputs(system),
-        engine="python" if pc or cand.method == "outder" else s.engine,
-        extrapolation="derotated" if pc or cand.method == "outder" else cand.method,
-        extrapolated_inputs=extrapolated_inputs(system, cand.inputs),
-        **({"event_substeps": cand.parts} if cls is Master else {}),
-        **extra,
-    )
+    args = builder.master_arguments(system, s) | {
+        "rotating_inputs": builder.rotating_inputs(system),
+        "engine": "python" if pc or cand.method == "outder" else s.engine,
+        "extrapolation": "derotated" if pc or cand.method == "outder" else cand.method,
+        "extrapolated_inputs": extrapolated_inputs(system, cand.inputs),
+        "event_substeps": cand.parts,
+    }
+    return cls(**args, **extra)
 
 
 def calls_per_step(m: Master, steps: int) -> float:

@@ -50,6 +50,10 @@ __all__ = [
     "System",
     "build",
     "build_and_run",
+    "make_master",
+    "master_arguments",
+    "coupling",
+    "EVENT_SUBSTEPS",
     "CASE_PARAMETERS",
     "DEFAULT_RECORD",
     "start_topology",
@@ -66,7 +70,7 @@ __all__ = [
 F_COI_HZ = "sup.f_coi_Hz"
 #: the parts of a step that starts at an event point, with the ``"derotated"`` coupling
 #: (docs/convergence.md: the first step after a switching holds what the restarted
-#: extrapolation cannot give yet; halving it halves the peak error there)
+#: extrapolation cannot give yet; in halves, case 1's peak error at 2.5 ms is a third)
 EVENT_SUBSTEPS = 2
 
 #: Settings of every microgrid that are not Table II defaults of the FMUs.  The IGs run
@@ -776,11 +780,18 @@ def make_master(system: System, scn: Scenario, progress: bool = False) -> Master
     (:func:`coupling`); its results carry the COI frequency in Hz beside ``sup.f_coi``
     (:data:`F_COI_HZ`, when that is recorded) and note the FFC deliveries dropped because
     they would arrive after the stop time (``dropped_deliveries``)."""
+    return Master(**master_arguments(system, scn, progress))
+
+
+def master_arguments(system: System, scn: Scenario, progress: bool = False) -> dict:
+    """The keyword arguments of :class:`~orchestrator.cosim.master.Master` that
+    :func:`make_master` gives it (for a master with some of them changed, as the convergence
+    benchmark's candidates)."""
     f_coi = ("sup", "f_coi") in [tuple(r) for r in system.record]
     derived = [(F_COI_HZ, "sup.f_coi", system.model.f_hz)] if f_coi else []
-    return Master(
-        system.components,
-        system.connections,
+    return dict(
+        components=system.components,
+        connections=system.connections,
         step=scn.step,
         ordering=scn.ordering,
         record=system.record,
