@@ -258,12 +258,15 @@ def _g_prop_panel(a, w, p: ag.AggregateParams, curves, title: str) -> None:
     a.legend(fontsize=8)
 
 
-def _save(fig, path: Path, title: str) -> Path:
-    """Give a figure its title, write it to ``path`` and close it."""
+def _save(fig, path: Path, title: str, wspace: float = 0.06) -> Path:
+    """Give a figure its title, write it to ``path`` and close it.
+
+    The margins are fixed (``wspace``: between the panels, wider for panels with their own
+    y labels): tight_layout measured 0.5 to 0.7 s a figure, as long as drawing it."""
     import matplotlib.pyplot as plt
 
     fig.suptitle(title)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.055, right=0.99, bottom=0.11, top=0.87, wspace=wspace)
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
@@ -309,7 +312,7 @@ def _figures(out: Path, readings: dict) -> list[Path]:
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
     title = "Fig. 3 analog: Delta f / Delta P_L, conventional vs proposed (exact FFC)"
-    paths.append(_save(fig, out / "fig3_bode.png", title))
+    paths.append(_save(fig, out / "fig3_bode.png", title, wspace=0.2))
 
     # Fig. 4: FFC model errors
     p = readings["paper"]
