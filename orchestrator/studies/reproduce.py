@@ -19,9 +19,11 @@ grid on the single-event study) that finishes in minutes on 2 cores.  While it r
 line per study step on stderr says which runs, how many remain and the time left
 (:mod:`orchestrator.studies.progress`).
 
-The analysis job needs nothing of the other studies: with more than one worker (the
-default on a machine of two cores or more) it runs in a process of its own beside them,
-from the start, and its line gives its own wall time.
+With more than one worker (the default on a machine of two cores or more) a process of
+its own beside the studies, from the start, takes what needs nothing of them: first the FFC
+designs of the case-1 runs (into the disk cache, where the runs find them: the studies run
+their cases 2-4 first and never import python-control), then the analysis job and Fig. 8's
+operations; their lines give their own wall times.
 """
 
 from __future__ import annotations
@@ -89,6 +91,24 @@ def _run_cost(scn: scenario.Scenario) -> float:
     return RUN_SETUP_S + RUN_S_PER_SIM_S * scn.stop_time
 
 
+def _designs(scenarios: list) -> None:
+    """The FFC designs of case-1 runs, computed into the disk cache (a task of the process
+    beside the studies, :func:`reproduce`)."""
+    from orchestrator.analysis import ffc
+
+    ffc.prepare(scenarios)
+
+
+def _fig8_operation(name: str) -> tuple[pd.DataFrame, pd.DataFrame, dict, float]:
+    """One operation of Fig. 8 (:func:`~orchestrator.analysis.smallsignal.compare_operation`)
+    and its wall seconds: a task of the process beside the studies."""
+    from orchestrator.analysis import smallsignal
+
+    t0 = time.perf_counter()
+    cosim, lin, figs = smallsignal.compare_operation(*smallsignal.FIG8_OPERATIONS[name])
+    return cosim, lin, figs, time.perf_counter() - t0
+
+
 def _analysis(out: Path, quick: bool) -> tuple[dict, float]:
     """The analyze job (Table I, Figs. 3-5) and its wall seconds: a process's task."""
     from orchestrator.analysis import analyze
@@ -97,17 +117,30 @@ def _analysis(out: Path, quick: bool) -> tuple[dict, float]:
     return analyze.analyze(out, quick=quick, progress=False), time.perf_counter() - t0
 
 
+#: the order in which a study runs its cases: case 1 last, when its FFC designs computed
+#: beside the studies are ready
+CASE_ORDER = (2, 3, 4, 1)
+
+
 def _cases(
-    base: scenario.Scenario, out: Path, progress: bool, step=contextlib.nullcontext
+    base: scenario.Scenario,
+    out: Path,
+    progress: bool,
+    step=contextlib.nullcontext,
+    designs: concurrent.futures.Future | None = None,
 ) -> tuple[pd.DataFrame, dict]:
     """Cases 1-4 of a scenario: the table (a failed run marked, its metrics NaN), the data.
 
-    ``step`` is entered around each case (a :meth:`StudyProgress.step`)."""
+    The cases run in :data:`CASE_ORDER`; ``designs`` (a future of :func:`_designs`) is
+    waited for before case 1.  ``step`` is entered around each case (a
+    :meth:`StudyProgress.step`)."""
     rows, data = [], {}
-    for case in (1, 2, 3, 4):
+    for case in CASE_ORDER:
         scn = base.with_changes(case=case)
         t0 = time.perf_counter()
         with step():
+            if case == 1 and designs is not None:
+                _wait_designs(designs)
             res = runner.run_to_folder(scn, out / f"case{case}", progress=progress)
         m = json.loads((out / f"case{case}" / "metrics.json").read_text())["metrics"]
         if not res.ok:  # a failed run has no metrics (metrics.of_run): NaN in the table
@@ -122,8 +155,18 @@ def _cases(
                 "wall_s": time.perf_counter() - t0,
             }
         )
-        data[f"Case {case}"] = res.data
-    return pd.DataFrame(rows).set_index("case"), data
+        data[case] = res.data
+    table = pd.DataFrame(rows).set_index("case").sort_index()
+    return table, {f"Case {c}": data[c] for c in sorted(data)}
+
+
+def _wait_designs(designs: concurrent.futures.Future) -> None:
+    """Wait for the FFC designs computed beside the studies.  A failure there only means
+    the run computes its designs itself (and reports what fails in them)."""
+    try:
+        designs.result()
+    except Exception:  # noqa: BLE001 -- the run that needs the designs says what failed
+        pass
 
 
 def _labelled(runs: dict, table: pd.DataFrame) -> dict:
@@ -136,6 +179,14 @@ def _labelled(runs: dict, table: pd.DataFrame) -> dict:
         ): d
         for label, d in runs.items()
     }
+
+
+def _robustness_spec(quick: bool):
+    """The Fig. 12 sweep of case 1 over the grid of :func:`_robustness_grid`."""
+    from orchestrator.studies import sweep
+
+    base, e_values, d_values = _robustness_grid(quick)
+    return sweep.SweepSpec(base, fixed={"case": 1}, grid={"e": e_values, "dT_d": d_values})
 
 
 def _robustness_grid(quick: bool) -> tuple[scenario.Scenario, list[float], list[float]]:
@@ -163,7 +214,7 @@ def _robustness(
     from orchestrator.studies import sweep
 
     base, e_values, d_values = _robustness_grid(quick)
-    grid = sweep.SweepSpec(base, fixed={"case": 1}, grid={"e": e_values, "dT_d": d_values})
+    grid = _robustness_spec(quick)
     with step():
         df = sweep.run_sweep(
             grid, out / "case1", workers=workers, scheduler=scheduler, progress=progress
@@ -247,14 +298,13 @@ def reproduce(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    beside = None  # the analysis job's process (a spawned one: no fork of threads)
+    beside = None  # the process beside the studies (a spawned one: no fork of threads)
     if scheduler is None and (workers or os.cpu_count() or 1) > 1:
         beside = concurrent.futures.ProcessPoolExecutor(
             1, mp_context=multiprocessing.get_context("spawn")
         )
     try:
-        analysis = beside.submit(_analysis, out / "analysis", quick) if beside else None
-        summary = _reproduce(out, quick, workers, scheduler, progress, t_start, analysis)
+        summary = _reproduce(out, quick, workers, scheduler, progress, t_start, beside)
     except BaseException:
         if beside is not None:  # the failure is not held up by the analysis still running
             beside.shutdown(wait=False, cancel_futures=True)
@@ -264,13 +314,29 @@ def reproduce(
     return summary
 
 
-def _reproduce(out, quick, workers, scheduler, progress, t_start, analysis) -> dict:
-    """:func:`reproduce` with the analysis job's future (None: run it here, last)."""
+def _reproduce(out, quick, workers, scheduler, progress, t_start, beside) -> dict:
+    """:func:`reproduce` with the process beside the studies (None: all of it here)."""
+    from orchestrator.analysis import smallsignal
+    from orchestrator.cosim.cache import cache_dir
+
     se = _scenario("single_event")
     rs = _scenario("restoration")
     if quick:
         rs, _ = overrides.shortened(rs, 55.0)
     rob_base, e_values, d_values = _robustness_grid(quick)
+    # the process beside: the designs (only worth it through the disk cache), the analysis
+    # job, Fig. 8's operations, in that order
+    se_designs = rs_designs = analysis = None
+    fig8_jobs: dict = {}
+    if beside is not None:
+        if cache_dir() is not None:
+            se_designs = beside.submit(_designs, [se.with_changes(case=1)])
+            rs_designs = beside.submit(
+                _designs,
+                [rs.with_changes(case=1)] + [r.scenario for r in _robustness_spec(quick).expand()],
+            )
+        analysis = beside.submit(_analysis, out / "analysis", quick)
+        fig8_jobs = {n: beside.submit(_fig8_operation, n) for n in smallsignal.FIG8_OPERATIONS}
     # the study whose scenario is Fig. 12's base: its cases 2-4 are Fig. 12's references
     rob_known = next(
         (
@@ -280,8 +346,6 @@ def _reproduce(out, quick, workers, scheduler, progress, t_start, analysis) -> d
         ),
         None,
     )
-    from orchestrator.analysis import smallsignal
-
     prog = StudyProgress(
         _plan(
             se,
@@ -309,7 +373,7 @@ def _reproduce(out, quick, workers, scheduler, progress, t_start, analysis) -> d
     }
 
     # Table V, Fig. 9
-    table_v, runs_v = _cases(se, out / "single_event", bars, prog.step)
+    table_v, runs_v = _cases(se, out / "single_event", bars, prog.step, se_designs)
     table_v.to_csv(out / "single_event" / "table_v.csv")
     plots.plot_cases(
         _labelled(runs_v, table_v),
@@ -319,7 +383,7 @@ def _reproduce(out, quick, workers, scheduler, progress, t_start, analysis) -> d
     summary["table_v"] = table_v.to_dict(orient="index")
 
     # Table VI, Fig. 11
-    table_vi, runs_vi = _cases(rs, out / "restoration", bars, prog.step)
+    table_vi, runs_vi = _cases(rs, out / "restoration", bars, prog.step, rs_designs)
     table_vi.to_csv(out / "restoration" / "table_vi.csv")
     plots.plot_cases(
         _labelled(runs_vi, table_vi),
@@ -342,7 +406,12 @@ def _reproduce(out, quick, workers, scheduler, progress, t_start, analysis) -> d
     (out / "fig8").mkdir(exist_ok=True)
     for name, (sw, action, start) in smallsignal.FIG8_OPERATIONS.items():
         with prog.step():
-            cosim, lin, figs = smallsignal.compare_operation(sw, action, start)
+            if name in fig8_jobs:
+                cosim, lin, figs, own_wall = fig8_jobs[name].result()
+            else:
+                cosim, lin, figs = smallsignal.compare_operation(sw, action, start)
+        if name in fig8_jobs:
+            prog.wall[-1] = own_wall  # it ran beside the others: its own time, not the wait
         fig8[name] = (cosim, lin, figs)
         key = name.replace(" ", "_")
         cosim.to_csv(out / "fig8" / f"{key}_cosim.csv")
@@ -387,8 +456,8 @@ def _plan(
 
     pool = 1 if scheduler else max(1, workers or os.cpu_count() or 1)
     ffc = {1: FFC_DESIGN_S}
-    steps = [Step(SINGLE_EVENT, f"case {c}", _run_cost(se) + ffc.get(c, 0)) for c in (1, 2, 3, 4)]
-    steps += [Step(RESTORATION, f"case {c}", _run_cost(rs) + ffc.get(c, 0)) for c in (1, 2, 3, 4)]
+    steps = [Step(SINGLE_EVENT, f"case {c}", _run_cost(se) + ffc.get(c, 0)) for c in CASE_ORDER]
+    steps += [Step(RESTORATION, f"case {c}", _run_cost(rs) + ffc.get(c, 0)) for c in CASE_ORDER]
     steps += [Step(FIG8, name, FIG8_S) for name in smallsignal.FIG8_OPERATIONS]
     sweeps = [(f"case 1 over the e x dT_d grid, {n_grid} runs", n_grid)]
     sweeps += [("cases 2-4", 3)] if references else []

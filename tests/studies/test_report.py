@@ -258,6 +258,35 @@ def test_cases_leaves_out_the_metrics_of_a_failed_run(tmp_path, monkeypatch):
     assert len(data["Case 3"]) == 26  # the partial results are kept for the figure
 
 
+def test_cases_runs_case_1_last_after_its_designs_and_keeps_the_case_order(
+    tmp_path, monkeypatch
+):
+    """reproduce._cases waits for the designs computed beside it just before case 1 (which
+    it runs last), and a failed design job does not stop the study; the table and the data
+    are in case order."""
+    import concurrent.futures
+
+    calls = []
+
+    def fake_run(scn, out, progress=True):
+        calls.append(scn.case)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "metrics.json").write_text(json.dumps({"metrics": {"df_pk": scn.case}}))
+        t = np.arange(0.0, 1.0, 0.5)
+        return SimpleNamespace(ok=True, error=None, data=pd.DataFrame({"x": t}, index=t))
+
+    class Designs(concurrent.futures.Future):
+        def result(self, timeout=None):
+            calls.append("designs")
+            raise RuntimeError("the design job failed")
+
+    monkeypatch.setattr(reproduce.runner, "run_to_folder", fake_run)
+    table, data = reproduce._cases(SE, tmp_path, progress=False, designs=Designs())
+    assert calls == [2, 3, 4, "designs", 1]
+    assert list(table.index) == [1, 2, 3, 4] and list(table["df_pk"]) == [1, 2, 3, 4]
+    assert list(data) == ["Case 1", "Case 2", "Case 3", "Case 4"]
+
+
 # ---------------------------------------------------------------------------- item 13
 
 
