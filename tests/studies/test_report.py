@@ -258,9 +258,7 @@ def test_cases_leaves_out_the_metrics_of_a_failed_run(tmp_path, monkeypatch):
     assert len(data["Case 3"]) == 26  # the partial results are kept for the figure
 
 
-def test_cases_runs_case_1_last_after_its_designs_and_keeps_the_case_order(
-    tmp_path, monkeypatch
-):
+def test_cases_runs_case_1_last_after_its_designs_and_keeps_the_case_order(tmp_path, monkeypatch):
     """reproduce._cases waits for the designs computed beside it just before case 1 (which
     it runs last), and a failed design job does not stop the study; the table and the data
     are in case order."""
