@@ -20,10 +20,11 @@ line per study step on stderr says which runs, how many remain and the time left
 (:mod:`orchestrator.studies.progress`).
 
 With more than one worker (the default on a machine of two cores or more) a process of
-its own beside the studies, from the start, takes what needs nothing of them: first the FFC
-designs of the case-1 runs (into the disk cache, where the runs find them: the studies run
-their cases 2-4 first and never import python-control), then the analysis job and Fig. 8's
-operations; their lines give their own wall times.
+its own beside the studies, from the start, takes what needs nothing of them, in the order
+they are needed: the FFC designs of the two studies' case 1 (into the disk cache, where the
+runs find them: the studies run their cases 2-4 first), Fig. 8's operations, the designs of
+the Fig. 12 sweep and the analysis job (their lines give their own wall times), so that
+the studies' process never imports python-control.
 """
 
 from __future__ import annotations
@@ -208,14 +209,18 @@ def _robustness(
     progress,
     step=contextlib.nullcontext,
     known: pd.DataFrame | None = None,
+    designs: concurrent.futures.Future | None = None,
 ) -> tuple[pd.DataFrame, dict]:
     """The Fig. 12 sweep and its ratios to cases 2-4; ``known``: the table of a study of the
-    same base scenario (cases 2-4 already run), else they are run here."""
+    same base scenario (cases 2-4 already run), else they are run here; ``designs``: a
+    future of :func:`_designs` of the sweep's runs, waited for before it starts."""
     from orchestrator.studies import sweep
 
     base, e_values, d_values = _robustness_grid(quick)
     grid = _robustness_spec(quick)
     with step():
+        if designs is not None:
+            _wait_designs(designs)
         df = sweep.run_sweep(
             grid, out / "case1", workers=workers, scheduler=scheduler, progress=progress
         )
@@ -324,19 +329,22 @@ def _reproduce(out, quick, workers, scheduler, progress, t_start, beside) -> dic
     if quick:
         rs, _ = overrides.shortened(rs, 55.0)
     rob_base, e_values, d_values = _robustness_grid(quick)
-    # the process beside: the designs (only worth it through the disk cache), the analysis
-    # job, Fig. 8's operations, in that order
-    se_designs = rs_designs = analysis = None
+    # the process beside, in the order the studies need them: the designs of the two
+    # studies' case 1 (only worth it through the disk cache), Fig. 8's operations, the
+    # designs of the Fig. 12 sweep, the analysis job
+    se_designs = rs_designs = rob_designs = analysis = None
     fig8_jobs: dict = {}
     if beside is not None:
-        if cache_dir() is not None:
+        cached = cache_dir() is not None
+        if cached:
             se_designs = beside.submit(_designs, [se.with_changes(case=1)])
-            rs_designs = beside.submit(
-                _designs,
-                [rs.with_changes(case=1)] + [r.scenario for r in _robustness_spec(quick).expand()],
+            rs_designs = beside.submit(_designs, [rs.with_changes(case=1)])
+        fig8_jobs = {n: beside.submit(_fig8_operation, n) for n in smallsignal.FIG8_OPERATIONS}
+        if cached:
+            rob_designs = beside.submit(
+                _designs, [r.scenario for r in _robustness_spec(quick).expand()]
             )
         analysis = beside.submit(_analysis, out / "analysis", quick)
-        fig8_jobs = {n: beside.submit(_fig8_operation, n) for n in smallsignal.FIG8_OPERATIONS}
     # the study whose scenario is Fig. 12's base: its cases 2-4 are Fig. 12's references
     rob_known = next(
         (
@@ -423,7 +431,7 @@ def _reproduce(out, quick, workers, scheduler, progress, t_start, beside) -> dic
     # Fig. 12's cases 2-4 are those of the study of the same scenario, when there is one
     known = {"single_event": table_v, "restoration": table_vi}.get(rob_known)
     ratios, rob = _robustness(
-        out / "robustness", quick, workers, scheduler, bars, prog.step, known=known
+        out / "robustness", quick, workers, scheduler, bars, prog.step, known, rob_designs
     )
     if rob_known is not None:
         rob["reference_from"] = rob_known
