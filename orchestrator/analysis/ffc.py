@@ -468,10 +468,9 @@ def prepare(scenarios, workers: int = 1) -> dict[str, int]:
         raise ValueError(f"workers = {workers!r} must be a positive integer")
     scns = list(scenarios)
     # what a design depends on: the scenario but its link (a run's delays and losses) and
-    # its labels; a
-    # process costs its start and its import of python-control (about 2 s), so it is worth
-    # it only with two of those or more to prepare; they share designs through the disk
-    # cache only
+    # its labels.  A process costs its start and its import of python-control (a fresh
+    # process's first design measured 2.92 s), so it is worth it only with two of those or
+    # more to prepare; the processes share designs through the disk cache only
     distinct = {
         dataclasses.replace(scn, communication=None, name="", description="") for scn in scns
     }

@@ -70,7 +70,8 @@ __all__ = [
 F_COI_HZ = "sup.f_coi_Hz"
 #: the parts of a step that starts at an event point, with the ``"derotated"`` coupling
 #: (docs/convergence.md: the first step after a switching holds what the restarted
-#: extrapolation cannot give yet; in halves, case 1's peak error at 2.5 ms is a third)
+#: extrapolation cannot give yet; in halves, case 1's peak error at 2.5 ms is 0.5636 mHz
+#: against 1.669 mHz with that step whole)
 EVENT_SUBSTEPS = 2
 
 #: Settings of every microgrid that are not Table II defaults of the FMUs.  The IGs run

@@ -127,6 +127,8 @@ def importer_notes(step: float, case: int | None = None) -> dict[str, str]:
     dict
         ``{"jacobi-importer": ..., "system-fmu": ...}``.
     """
+    from orchestrator.microgrid.scenario import DEFAULT_STEP
+
     err = jacobi_error(step)
     cases = [c for c in (case, 2, 1) if c in (1, 2)]
     cases = list(dict.fromkeys(cases))
@@ -149,7 +151,8 @@ def importer_notes(step: float, case: int | None = None) -> dict[str, str]:
         f"system at h = {step * 1e3:g} ms gets a COI frequency up to {figures} off the "
         "project's reference on the single-event study (TSW4 closes at 5 s, SSW1 opens at "
         f"15 s; libcosim runs, {how}); {need}.  `mgcosim run` (feedthrough ordering, "
-        "second-order input extrapolation) meets it at its default step, 2.5 ms."
+        f"second-order input extrapolation) meets it at its default step, "
+        f"{DEFAULT_STEP * 1e3:g} ms."
     )
     return {"jacobi-importer": jac, "system-fmu": SYSTEM_FMU_NOTE}
 
