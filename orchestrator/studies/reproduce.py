@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
+import importlib
 import json
 import multiprocessing
 import os
@@ -92,30 +93,15 @@ def _run_cost(scn: scenario.Scenario) -> float:
     return RUN_SETUP_S + RUN_S_PER_SIM_S * scn.stop_time
 
 
-def _designs(scenarios: list) -> None:
-    """The FFC designs of case-1 runs, computed into the disk cache (a task of the process
-    beside the studies, :func:`reproduce`)."""
-    from orchestrator.analysis import ffc
-
-    ffc.prepare(scenarios)
-
-
-def _fig8_operation(name: str) -> tuple[pd.DataFrame, pd.DataFrame, dict, float]:
-    """One operation of Fig. 8 (:func:`~orchestrator.analysis.smallsignal.compare_operation`)
-    and its wall seconds: a task of the process beside the studies."""
-    from orchestrator.analysis import smallsignal
-
+def _timed(target: str, *args, **kwargs) -> tuple:
+    """``module:function`` called with the arguments, and its wall seconds: a task of the
+    process beside the studies (its line gives that time, not the wait for it).  The
+    function is named, not passed, so that its module (the analysis job's imports
+    python-control) is imported only in the process that runs it."""
+    module, _, name = target.partition(":")
+    fn = getattr(importlib.import_module(module), name)
     t0 = time.perf_counter()
-    cosim, lin, figs = smallsignal.compare_operation(*smallsignal.FIG8_OPERATIONS[name])
-    return cosim, lin, figs, time.perf_counter() - t0
-
-
-def _analysis(out: Path, quick: bool) -> tuple[dict, float]:
-    """The analyze job (Table I, Figs. 3-5) and its wall seconds: a process's task."""
-    from orchestrator.analysis import analyze
-
-    t0 = time.perf_counter()
-    return analyze.analyze(out, quick=quick, progress=False), time.perf_counter() - t0
+    return fn(*args, **kwargs), time.perf_counter() - t0
 
 
 #: the order in which a study runs its cases: case 1 last, when its FFC designs computed
@@ -132,7 +118,8 @@ def _cases(
 ) -> tuple[pd.DataFrame, dict]:
     """Cases 1-4 of a scenario: the table (a failed run marked, its metrics NaN), the data.
 
-    The cases run in :data:`CASE_ORDER`; ``designs`` (a future of :func:`_designs`) is
+    The cases run in :data:`CASE_ORDER`; ``designs`` (a future of
+    :func:`~orchestrator.analysis.ffc.prepare`, the designs into the disk cache) is
     waited for before case 1.  ``step`` is entered around each case (a
     :meth:`StudyProgress.step`)."""
     rows, data = [], {}
@@ -182,11 +169,10 @@ def _labelled(runs: dict, table: pd.DataFrame) -> dict:
     }
 
 
-def _robustness_spec(quick: bool):
-    """The Fig. 12 sweep of case 1 over the grid of :func:`_robustness_grid`."""
+def _robustness_spec(base: scenario.Scenario, e_values, d_values):
+    """The Fig. 12 sweep of case 1 over a grid of :func:`_robustness_grid`."""
     from orchestrator.studies import sweep
 
-    base, e_values, d_values = _robustness_grid(quick)
     return sweep.SweepSpec(base, fixed={"case": 1}, grid={"e": e_values, "dT_d": d_values})
 
 
@@ -213,11 +199,12 @@ def _robustness(
 ) -> tuple[pd.DataFrame, dict]:
     """The Fig. 12 sweep and its ratios to cases 2-4; ``known``: the table of a study of the
     same base scenario (cases 2-4 already run), else they are run here; ``designs``: a
-    future of :func:`_designs` of the sweep's runs, waited for before it starts."""
+    future of :func:`~orchestrator.analysis.ffc.prepare` of the sweep's runs, waited for
+    before it starts."""
     from orchestrator.studies import sweep
 
     base, e_values, d_values = _robustness_grid(quick)
-    grid = _robustness_spec(quick)
+    grid = _robustness_spec(base, e_values, d_values)
     with step():
         if designs is not None:
             _wait_designs(designs)
@@ -321,7 +308,7 @@ def reproduce(
 
 def _reproduce(out, quick, workers, scheduler, progress, t_start, beside) -> dict:
     """:func:`reproduce` with the process beside the studies (None: all of it here)."""
-    from orchestrator.analysis import smallsignal
+    from orchestrator.analysis import ffc, smallsignal
     from orchestrator.cosim.cache import cache_dir
 
     se = _scenario("single_event")
@@ -337,14 +324,18 @@ def _reproduce(out, quick, workers, scheduler, progress, t_start, beside) -> dic
     if beside is not None:
         cached = cache_dir() is not None
         if cached:
-            se_designs = beside.submit(_designs, [se.with_changes(case=1)])
-            rs_designs = beside.submit(_designs, [rs.with_changes(case=1)])
-        fig8_jobs = {n: beside.submit(_fig8_operation, n) for n in smallsignal.FIG8_OPERATIONS}
+            se_designs = beside.submit(ffc.prepare, [se.with_changes(case=1)])
+            rs_designs = beside.submit(ffc.prepare, [rs.with_changes(case=1)])
+        fig8_jobs = {
+            name: beside.submit(_timed, f"{smallsignal.__name__}:compare_operation", *op)
+            for name, op in smallsignal.FIG8_OPERATIONS.items()
+        }
         if cached:
-            rob_designs = beside.submit(
-                _designs, [r.scenario for r in _robustness_spec(quick).expand()]
-            )
-        analysis = beside.submit(_analysis, out / "analysis", quick)
+            spec = _robustness_spec(rob_base, e_values, d_values)
+            rob_designs = beside.submit(ffc.prepare, [r.scenario for r in spec.expand()])
+        analysis = beside.submit(
+            _timed, "orchestrator.analysis.analyze:analyze", out / "analysis", quick, progress=False
+        )
     # the study whose scenario is Fig. 12's base: its cases 2-4 are Fig. 12's references
     rob_known = next(
         (
@@ -415,7 +406,7 @@ def _reproduce(out, quick, workers, scheduler, progress, t_start, beside) -> dic
     for name, (sw, action, start) in smallsignal.FIG8_OPERATIONS.items():
         with prog.step():
             if name in fig8_jobs:
-                cosim, lin, figs, own_wall = fig8_jobs[name].result()
+                (cosim, lin, figs), own_wall = fig8_jobs[name].result()
             else:
                 cosim, lin, figs = smallsignal.compare_operation(sw, action, start)
         if name in fig8_jobs:
