@@ -253,7 +253,7 @@ def plot_fig8(results: dict, path, f0: float = 60.0):
         ax[0, j].set_title(name)
         ax[0, j].legend()
         ax[-1, j].set_xlabel("time after the operation [s]")
-    # fixed margins: tight_layout took about a third of the figure's time
+    # fixed margins: with tight_layout the figure measured 0.78-1.55 s, without 0.61-1.27 s
     fig.subplots_adjust(left=0.09, right=0.98, bottom=0.05, top=0.96, hspace=0.2, wspace=0.25)
     fig.savefig(path, dpi=110)
     plt.close(fig)
